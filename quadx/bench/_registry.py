@@ -1,0 +1,81 @@
+"""Benchmark registry and runner."""
+
+from __future__ import annotations
+
+import importlib
+import os
+import platform
+import time
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+__all__ = ["BENCHMARKS", "best_time", "machine_info", "register", "run_benchmarks"]
+
+#: name -> function(quick: bool) -> dict of figures
+BENCHMARKS: dict[str, Callable[..., dict[str, Any]]] = {}
+
+#: Modules whose import registers benchmarks, in run order.
+_MODULES: tuple[str, ...] = ("quadx.bench._sim",)
+
+
+def register(name: str) -> Callable:
+    """Decorator registering a benchmark function under ``name``."""
+
+    def deco(fn: Callable[..., dict[str, Any]]) -> Callable[..., dict[str, Any]]:
+        BENCHMARKS[name] = fn
+        return fn
+
+    return deco
+
+
+def _load_all() -> None:
+    for mod in _MODULES:
+        importlib.import_module(mod)
+
+
+def best_time(fn: Callable[[], object], *, repeat: int = 7, min_time: float = 0.05) -> float:
+    """Best wall time of one call of ``fn`` (s): min over ``repeat`` batches, each >= ``min_time``."""
+    fn()  # warm up
+    best = float("inf")
+    for _ in range(repeat):
+        n, t0 = 0, time.perf_counter()
+        while True:
+            fn()
+            n += 1
+            dt = time.perf_counter() - t0
+            if dt >= min_time:
+                break
+        best = min(best, dt / n)
+    return best
+
+
+def machine_info() -> dict[str, Any]:
+    """What the figures were measured on."""
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": ca.__version__,
+        "numpy": np.__version__,
+    }
+
+
+def run_benchmarks(only: list[str] | None = None, *, quick: bool = False, progress: bool = False) -> dict[str, Any]:
+    """Run the registered benchmarks (those whose name starts with one of ``only``)."""
+    _load_all()
+    names = [n for n in BENCHMARKS if not only or any(n == o or n.startswith(o.rstrip("/") + "/") for o in only)]
+    if only and not names:
+        raise ValueError(f"no benchmark matches {only}; available: {sorted(BENCHMARKS)}")
+    results = []
+    for name in names:
+        if progress:
+            import sys
+
+            print(f"running {name} ...", file=sys.stderr, flush=True)
+        figures = BENCHMARKS[name](quick=quick)
+        results.append({"name": name, **figures})
+    return {"machine": machine_info(), "results": results}

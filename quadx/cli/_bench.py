@@ -1,0 +1,41 @@
+"""``quadx bench``: the project's benchmarks (DESIGN.md section 3 names)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from quadx.bench import run_benchmarks
+from quadx.cli._common import print_json
+
+
+def add_parser(sub) -> None:
+    """Register ``quadx bench``."""
+    p = sub.add_parser(
+        "bench",
+        help="run the benchmarks",
+        description="Run the project's benchmarks, each beside its peers in the same process.",
+        epilog="example: quadx bench --only sim/rk4-rollout --json",
+    )
+    p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="benchmark names or prefixes")
+    p.add_argument("--quick", action="store_true", help="smaller problems (a smoke test, not a measurement)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``quadx bench``."""
+    try:
+        report = run_benchmarks(args.only, quick=args.quick, progress=True)
+    except ValueError as exc:
+        print(f"quadx bench: error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        print_json(report)
+        return 0
+    for res in report["results"]:
+        figs = {k: v for k, v in res.items() if k not in ("name", "baselines")}
+        print(res["name"], " ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in figs.items()))
+        for k, v in res.get("baselines", {}).items():
+            print(f"    {k} = {v:.4g}")
+    return 0

@@ -1,0 +1,41 @@
+"""Exceptions raised by quadx.
+
+Every exception subclasses a builtin, so ``except ValueError`` keeps working for callers that do
+not know quadx, while ``except QuadxError`` catches everything the package raises on purpose.
+"""
+
+from __future__ import annotations
+
+__all__ = ["CompileError", "ParameterError", "QuadxError", "SingularityError"]
+
+
+class QuadxError(Exception):
+    """Base class of every error raised on purpose by quadx."""
+
+
+class ParameterError(QuadxError, ValueError):
+    """A parameter, state or input is invalid; the message names the field."""
+
+
+class SingularityError(QuadxError, ArithmeticError):
+    """The simulation reached the Euler-angle singularity (|theta| -> 90 deg) or a non-finite state.
+
+    Attributes
+    ----------
+    step : int
+        Index of the first offending state in the trajectory (0 is the initial state).
+    time : float
+        Time of that state, s.
+    trajectory : numpy.ndarray
+        The trajectory up to, but excluding, the offending state, shape (step, 12).
+    """
+
+    def __init__(self, message: str, *, step: int, time: float, trajectory) -> None:
+        super().__init__(message)
+        self.step = step
+        self.time = time
+        self.trajectory = trajectory
+
+
+class CompileError(QuadxError, RuntimeError):
+    """The C compiler failed on generated code; the message holds its output."""

@@ -1,0 +1,193 @@
+"""Newton-Euler dynamics (seed section 5, EQ 5.1-5.2) and the one builder of the model's Functions.
+
+The symbolic graph is built here and only here. Everything downstream (integrators, Jacobians,
+MPC, generated C) calls or differentiates the :class:`casadi.Function` objects returned by
+:func:`build_model`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from quadx.model._frames import euler_rates_from_body_rates, rotation_zyx
+from quadx.model._rotors import mixer_matrix
+from quadx.names import (
+    INPUT_NAMES,
+    PARAM_INDEX,
+    STATE_NAMES,
+)
+from quadx.params import QuadParams
+
+__all__ = [
+    "QuadModel",
+    "angular_acceleration",
+    "build_model",
+    "fold_params",
+    "symbols",
+    "translational_acceleration",
+]
+
+
+def symbols() -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Fresh SX symbols ``x`` (12), ``u`` (4), ``p`` (9) named after :mod:`quadx.names`."""
+    x = ca.vertcat(*[ca.SX.sym(n) for n in STATE_NAMES])
+    u = ca.vertcat(*[ca.SX.sym(n) for n in INPUT_NAMES])
+    p = ca.vertcat(*[ca.SX.sym(n) for n in PARAM_INDEX])
+    return x, u, p
+
+
+def translational_acceleration(R, F_T, m, g):
+    """Inertial acceleration [ddx, ddy, ddz], m/s^2 (EQ 5.1.1-5.1.2).
+
+    m [ddx, ddy, ddz] = R [0, 0, F_T] + [0, 0, -m g], with ``R`` from EQ 3.0.4, thrust ``F_T`` (N)
+    along body z, mass ``m`` (kg), gravity ``g`` (m/s^2), z up.
+    """
+    return R @ ca.vertcat(0, 0, F_T) / m - ca.vertcat(0, 0, g)
+
+
+def angular_acceleration(omega_body, M, I_x, I_y, I_z):
+    """Body angular acceleration [dp, dq, dr], rad/s^2 (EQ 5.2.1-5.2.2, diagonal inertia).
+
+    ``omega_body`` = [p, q, r] (rad/s), ``M`` = [M_x, M_y, M_z] (N m), inertias in kg m^2.
+    """
+    p, q, r = omega_body[0], omega_body[1], omega_body[2]
+    return ca.vertcat(
+        ((I_y - I_z) * q * r + M[0]) / I_x,
+        ((I_z - I_x) * p * r + M[1]) / I_y,
+        ((I_x - I_y) * p * q + M[2]) / I_z,
+    )
+
+
+@dataclass(frozen=True)
+class QuadModel:
+    """The model's named CasADi Functions, built once by :func:`build_model`.
+
+    Attributes
+    ----------
+    params : QuadParams
+        The parameters folded into the ``*_fixed`` Functions and held in :attr:`p`.
+    p : numpy.ndarray
+        Numeric parameter vector (order :data:`quadx.names.PARAM_NAMES`).
+    f : casadi.Function
+        ``f(x, u, p) -> xdot``: the continuous dynamics with symbolic parameters.
+    f_fixed : casadi.Function
+        ``f_fixed(x, u) -> xdot``: the same with :attr:`params` folded in as constants.
+    outputs : casadi.Function
+        ``outputs(x, u, p) -> (v_body, wrench)``: body velocity [u, v, w] (m/s) and
+        [F_T, M_x, M_y, M_z] (N, N m).
+    mixer : casadi.Function
+        ``mixer(omega, p) -> wrench`` (EQ 4.2.6).
+    allocation : casadi.Function
+        ``allocation(wrench, p) -> (omega, omega_sq)``: the inverse mixer; ``omega_sq`` may be
+        negative for an infeasible wrench, ``omega`` is ``sqrt(max(omega_sq, 0))``.
+    """
+
+    params: QuadParams
+    p: np.ndarray
+    f: ca.Function
+    f_fixed: ca.Function
+    outputs: ca.Function
+    mixer: ca.Function
+    allocation: ca.Function
+
+    @property
+    def spin(self) -> tuple[int, ...]:
+        """Rotor spin directions the Functions were built with (see :class:`QuadParams`)."""
+        return self.params.spin
+
+
+def _xdot(x, u, p, spin):
+    """The right-hand side of the seed's 12-state model, EQ 3.0.5, 4.2.6, 5.1.2, 5.2.2."""
+    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
+    vel = x[3:6]
+    phi, theta, psi = x[6], x[7], x[8]
+    omega_body = x[9:12]
+    wrench = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin) @ (u**2)
+    R = rotation_zyx(phi, theta, psi)
+    acc = translational_acceleration(R, wrench[0], pm["m"], pm["g"])
+    dangles = euler_rates_from_body_rates(phi, theta) @ omega_body
+    domega = angular_acceleration(omega_body, wrench[1:4], pm["I_x"], pm["I_y"], pm["I_z"])
+    return ca.vertcat(vel, acc, dangles, domega), wrench, R
+
+
+def fold_params(fun: ca.Function, p_value, *, name: str | None = None) -> ca.Function:
+    """Fold a numeric parameter vector into a Function with an input named ``p``.
+
+    The result has the same inputs minus ``p``; on an SX Function the constants are folded into
+    the expression graph (CasADi evaluates constant sub-expressions while building it).
+    """
+    names_in = fun.name_in()
+    if "p" not in names_in:
+        raise ValueError(f"Function {fun.name()!r} has no input named 'p' (inputs: {names_in})")
+    ip = names_in.index("p")
+    sym = ca.SX if fun.is_a("SXFunction") else ca.MX
+    args = [sym.sym(n, fun.sparsity_in(i)) for i, n in enumerate(names_in)]
+    args[ip] = ca.DM(np.asarray(p_value, dtype=float).reshape(-1, 1))
+    res = fun.call(args)
+    keep = [a for i, a in enumerate(args) if i != ip]
+    keep_names = [n for i, n in enumerate(names_in) if i != ip]
+    return ca.Function(name or f"{fun.name()}_fixed", keep, res, keep_names, fun.name_out())
+
+
+@lru_cache(maxsize=64)
+def _build_symbolic(spin: tuple[int, ...]) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+    x, u, p = symbols()
+    xdot, wrench, R = _xdot(x, u, p, spin)
+    f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
+    v_body = R.T @ x[3:6]
+    outputs = ca.Function("outputs", [x, u, p], [v_body, wrench], ["x", "u", "p"], ["v_body", "wrench"])
+    mixer = ca.Function("mixer", [u, p], [wrench], ["omega", "p"], ["wrench"])
+    w = ca.SX.sym("wrench", 4)
+    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
+    M = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin)
+    omega_sq = ca.solve(M, w)
+    allocation = ca.Function(
+        "allocation", [w, p], [ca.sqrt(ca.fmax(omega_sq, 0)), omega_sq], ["wrench", "p"], ["omega", "omega_sq"]
+    )
+    return f, outputs, mixer, allocation
+
+
+@lru_cache(maxsize=64)
+def build_model(params: QuadParams | None = None) -> QuadModel:
+    """Build the seed's model once and return its named CasADi Functions.
+
+    Parameters
+    ----------
+    params : QuadParams, optional
+        Folded into ``f_fixed`` and stored as the numeric ``p``; defaults to the Crazyflie preset.
+        Its ``spin`` fixes the yaw-moment signs of the graph (erratum E4); the numeric fields
+        stay symbolic in ``f``.
+
+    Returns
+    -------
+    QuadModel
+        Built once per distinct ``params`` (cached).
+
+    Examples
+    --------
+    >>> model = build_model(QuadParams.preset("crazyflie"))
+    >>> x_h = [0.0] * 12
+    >>> u_h = [model.params.omega_h] * 4
+    >>> float(abs(model.f_fixed(x_h, u_h)).max()) < 1e-12
+    True
+    """
+    if params is None:
+        params = QuadParams.preset("crazyflie")
+    if not isinstance(params, QuadParams):
+        raise TypeError(f"params must be a QuadParams, got {type(params).__name__}")
+    f, outputs, mixer, allocation = _build_symbolic(tuple(params.spin))
+    p = params.as_vector()
+    p.setflags(write=False)
+    return QuadModel(
+        params=params,
+        p=p,
+        f=f,
+        f_fixed=fold_params(f, p, name="f_fixed"),
+        outputs=outputs,
+        mixer=mixer,
+        allocation=allocation,
+    )

@@ -1,0 +1,241 @@
+"""Physical parameters of an X-configuration quadrotor: validated, frozen, with cited presets.
+
+The fields are the seed's simulation names (nomenclature table, section 1.0), in SI units. The
+lever arms ``l_x``/``l_y`` are the effective pitch/roll arms of EQ 4.2.1-4.2.2 with the corrected
+geometry of erratum E3 (see :meth:`QuadParams.from_arm`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields, replace
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.names import PARAM_NAMES
+
+__all__ = ["DEFAULT_SPIN", "QuadParams", "list_presets"]
+
+#: Default rotor spin directions seen from above (+1 counter-clockwise, -1 clockwise) for rotors
+#: 1..4. With z up a rotor's reaction torque on the body is opposite to its spin, so this choice
+#: reproduces the printed signs of EQ 4.2.5, M_z = c_RD (w1^2 - w2^2 + w3^2 - w4^2): rotors 1 and 3
+#: spin clockwise, 2 and 4 counter-clockwise (erratum E4; the seed's text says the opposite spin).
+DEFAULT_SPIN: tuple[int, int, int, int] = (-1, 1, -1, 1)
+
+_POSITIVE = ("m", "I_x", "I_y", "I_z", "l_x", "l_y", "c_T", "c_RD", "g")
+
+
+@dataclass(frozen=True)
+class QuadParams:
+    """Parameters of the seed's quadrotor model, SI units.
+
+    Parameters
+    ----------
+    m : float
+        Mass, kg (> 0).
+    I_x, I_y, I_z : float
+        Principal moments of inertia about body x, y, z, kg m^2 (> 0; diagonal inertia, EQ 5.2.2).
+    l_x : float
+        Effective pitch lever arm, m: the body-x distance of each rotor from the centre of mass,
+        used in M_y (EQ 4.2.4; erratum E3). On a square X with arm ``l`` it is ``l / sqrt(2)``.
+    l_y : float
+        Effective roll lever arm, m: the body-y distance of each rotor, used in M_x (EQ 4.2.3).
+    c_T : float
+        Thrust coefficient, N s^2 / rad^2 (EQ 4.1.2, T_i = c_T omega_i^2).
+    c_RD : float
+        Rotor drag (yaw torque) coefficient, N m s^2 / rad^2 (EQ 4.1.6, tau_i = c_RD omega_i^2).
+    g : float
+        Gravitational acceleration, m/s^2.
+    omega_min, omega_max : float
+        Rotor speed limits, rad/s (0 <= omega_min < omega_max).
+    spin : tuple of int
+        Spin direction of rotors 1..4 seen from above, +1 counter-clockwise, -1 clockwise; two of
+        each. The yaw moment of rotor i is ``-spin[i] * c_RD * omega_i^2`` (erratum E4). The default
+        :data:`DEFAULT_SPIN` reproduces the printed EQ 4.2.5.
+
+    Raises
+    ------
+    ParameterError
+        (a ``ValueError``) naming the field, for a non-finite or non-positive value,
+        ``omega_min >= omega_max``, a negative ``omega_min`` or a malformed ``spin``.
+
+    Examples
+    --------
+    >>> p = QuadParams.preset("crazyflie")
+    >>> round(p.omega_h, 1)
+    1788.6
+    >>> QuadParams.from_arm(0.2, 90.0, m=1.0, I_x=0.01, I_y=0.01, I_z=0.02,
+    ...                     c_T=1e-5, c_RD=1e-7, omega_max=1000.0).l_x  # doctest: +ELLIPSIS
+    0.1414...
+    """
+
+    m: float
+    I_x: float
+    I_y: float
+    I_z: float
+    l_x: float
+    l_y: float
+    c_T: float
+    c_RD: float
+    g: float = 9.81
+    omega_min: float = 0.0
+    omega_max: float = math.inf
+    spin: tuple[int, int, int, int] = DEFAULT_SPIN
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if f.name == "spin":
+                continue
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+                raise ParameterError(f"QuadParams.{f.name} must be a real number, got {value!r}")
+            value = float(value)
+            object.__setattr__(self, f.name, value)
+            if f.name == "omega_max":
+                if math.isnan(value):
+                    raise ParameterError(f"QuadParams.omega_max must not be NaN, got {value!r}")
+            elif not math.isfinite(value):
+                raise ParameterError(f"QuadParams.{f.name} must be finite, got {value!r}")
+        for name in _POSITIVE:
+            if getattr(self, name) <= 0.0:
+                raise ParameterError(f"QuadParams.{name} must be positive, got {getattr(self, name)!r}")
+        if self.omega_min < 0.0:
+            raise ParameterError(f"QuadParams.omega_min must be >= 0 rad/s, got {self.omega_min!r}")
+        if not self.omega_min < self.omega_max:
+            raise ParameterError(
+                f"QuadParams.omega_min ({self.omega_min!r}) must be below omega_max ({self.omega_max!r})"
+            )
+        spin = tuple(self.spin)
+        if len(spin) != 4 or any(s not in (1, -1) for s in spin) or sum(spin) != 0:
+            raise ParameterError(f"QuadParams.spin must hold four entries of +1/-1, two of each, got {self.spin!r}")
+        object.__setattr__(self, "spin", tuple(int(s) for s in spin))
+
+    # ------------------------------------------------------------------ constructors
+    @classmethod
+    def from_arm(
+        cls,
+        l: float,  # noqa: E741 - the seed's name for the arm length
+        angle_motor1_2: float,
+        angle_motor2_3: float | None = None,
+        **kwargs: Any,
+    ) -> QuadParams:
+        """Build parameters from the arm length and inter-arm angles (EQ 4.2.1-4.2.2, erratum E3).
+
+        Parameters
+        ----------
+        l : float
+            Arm length from the centre of mass to each rotor axis, m.
+        angle_motor1_2 : float
+            Angle between the two front arms (rotors 1 and 2), deg, in (0, 180).
+        angle_motor2_3 : float, optional
+            Angle between the two left arms (rotors 2 and 3), deg; on a frame symmetric about both
+            body axes it is ``180 - angle_motor1_2``, which is the default. A value that
+            contradicts that raises.
+        **kwargs
+            The other :class:`QuadParams` fields (``m``, ``I_x``, ...). ``l_x``/``l_y`` are not
+            accepted here.
+
+        Returns
+        -------
+        QuadParams
+            With ``l_y = l sin(angle_motor1_2 / 2)`` and ``l_x = l sin(angle_motor2_3 / 2)``.
+        """
+        from quadx.model._rotors import lever_arms
+
+        for bad in ("l_x", "l_y"):
+            if bad in kwargs:
+                raise TypeError(f"from_arm() computes {bad} from the arm; do not pass {bad}=")
+        l_x, l_y = lever_arms(l, angle_motor1_2, angle_motor2_3)
+        return cls(l_x=l_x, l_y=l_y, **kwargs)
+
+    @classmethod
+    def preset(cls, name: str) -> QuadParams:
+        """Load a shipped preset by name (see :func:`list_presets`), e.g. ``"crazyflie"``.
+
+        Each preset file cites the published source of every number in it.
+        """
+        available = list_presets()
+        if name not in available:
+            raise ParameterError(f"unknown preset {name!r}; available: {', '.join(available)}")
+        text = resources.files("quadx.presets").joinpath(f"{name}.toml").read_text(encoding="utf-8")
+        return cls._from_toml_dict(tomllib.loads(text), origin=f"preset {name!r}")
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> QuadParams:
+        """Load parameters from a TOML file laid out like the shipped presets.
+
+        The file has a ``[params]`` table with :class:`QuadParams` fields, and optionally an
+        ``[arm]`` table (``l``, ``angle_motor1_2`` and optionally ``angle_motor2_3``, deg) in
+        place of ``l_x``/``l_y``, plus free-form ``name``, ``description`` and ``[sources]``.
+        """
+        path = Path(path)
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except FileNotFoundError:
+            raise ParameterError(f"parameter file not found: {path}") from None
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"parameter file {path} is not valid TOML: {exc}") from None
+        return cls._from_toml_dict(data, origin=str(path))
+
+    @classmethod
+    def _from_toml_dict(cls, data: dict[str, Any], *, origin: str) -> QuadParams:
+        unknown_top = set(data) - {"name", "description", "params", "arm", "sources"}
+        if unknown_top:
+            raise ParameterError(f"{origin}: unknown top-level keys {sorted(unknown_top)}")
+        values = dict(data.get("params", {}))
+        known = {f.name for f in fields(cls)}
+        unknown = set(values) - known
+        if unknown:
+            raise ParameterError(f"{origin}: unknown parameters {sorted(unknown)}; known: {sorted(known)}")
+        if "spin" in values:
+            values["spin"] = tuple(values["spin"])
+        try:
+            if "arm" in data:
+                arm = dict(data["arm"])
+                bad = set(arm) - {"l", "angle_motor1_2", "angle_motor2_3"}
+                if bad:
+                    raise ParameterError(f"{origin}: unknown keys in [arm]: {sorted(bad)}")
+                return cls.from_arm(**arm, **values)
+            return cls(**values)
+        except TypeError as exc:
+            raise ParameterError(f"{origin}: {exc}") from None
+
+    # ------------------------------------------------------------------ views
+    def as_vector(self) -> np.ndarray:
+        """The model's numeric parameter vector ``p`` (order :data:`quadx.names.PARAM_NAMES`)."""
+        return np.array([getattr(self, name) for name in PARAM_NAMES], dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        """All fields by name (``spin`` as a list), JSON-ready."""
+        d = asdict(self)
+        d["spin"] = list(self.spin)
+        return d
+
+    def with_(self, **changes: Any) -> QuadParams:
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    @property
+    def omega_h(self) -> float:
+        """Hover rotor speed, rad/s (EQ 4.1.4)."""
+        from quadx.model._rotors import hover_speed
+
+        return float(hover_speed(self.m, self.g, self.c_T))
+
+    @property
+    def thrust_to_weight(self) -> float:
+        """Maximum total thrust over weight, 4 c_T omega_max^2 / (m g) (EQ 4.1.3); dimensionless."""
+        from quadx.model._rotors import rotor_thrust
+
+        return 4.0 * float(rotor_thrust(self.c_T, self.omega_max)) / (self.m * self.g)
+
+
+def list_presets() -> list[str]:
+    """Names of the shipped presets."""
+    root = resources.files("quadx.presets")
+    return sorted(p.name[: -len(".toml")] for p in root.iterdir() if p.name.endswith(".toml"))
