@@ -1,0 +1,57 @@
+"""The one controller contract shared by LQR, NMPC, linear MPC, RTI and the C export."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+__all__ = ["Controller", "StepRecord"]
+
+
+@dataclass
+class StepRecord:
+    """What a controller reports about its last step.
+
+    Attributes
+    ----------
+    status : str
+        Solver status (``"ok"`` for controllers that do not solve).
+    success : bool
+        Whether the step's solve converged (True for closed-form laws).
+    iterations : int
+        Solver iterations (0 for closed-form laws).
+    solve_s : float
+        Wall time of the step, s.
+    fallback : str or None
+        ``None``, or which fallback produced the command (e.g. ``"shifted-plan"``, ``"lqr"``).
+    saturated : bool
+        Whether any rotor speed was clipped to [omega_min, omega_max].
+    extra : dict
+        Anything else worth logging.
+    """
+
+    status: str = "ok"
+    success: bool = True
+    iterations: int = 0
+    solve_s: float = 0.0
+    fallback: str | None = None
+    saturated: bool = False
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """``u = controller(t, x)``: rotor speeds (4,), rad/s, for the state ``x`` (12,) at time ``t`` (s).
+
+    ``reset()`` clears internal state (warm starts, integrators) before a new run; ``last_step``
+    is the :class:`StepRecord` of the most recent call.
+    """
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+    @property
+    def last_step(self) -> StepRecord: ...
