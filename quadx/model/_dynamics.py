@@ -151,7 +151,6 @@ def _build_symbolic(spin: tuple[int, ...]) -> tuple[ca.Function, ca.Function, ca
     return f, outputs, mixer, allocation
 
 
-@lru_cache(maxsize=64)
 def build_model(params: QuadParams | None = None) -> QuadModel:
     """Build the seed's model once and return its named CasADi Functions.
 
@@ -172,13 +171,18 @@ def build_model(params: QuadParams | None = None) -> QuadModel:
     >>> model = build_model(QuadParams.preset("crazyflie"))
     >>> x_h = [0.0] * 12
     >>> u_h = [model.params.omega_h] * 4
-    >>> float(abs(model.f_fixed(x_h, u_h)).max()) < 1e-12
+    >>> float(abs(model.f_fixed(x_h, u_h).full()).max()) < 1e-12
     True
     """
     if params is None:
         params = QuadParams.preset("crazyflie")
     if not isinstance(params, QuadParams):
         raise TypeError(f"params must be a QuadParams, got {type(params).__name__}")
+    return _build_model(params)
+
+
+@lru_cache(maxsize=64)
+def _build_model(params: QuadParams) -> QuadModel:
     f, outputs, mixer, allocation = _build_symbolic(tuple(params.spin))
     p = params.as_vector()
     p.setflags(write=False)

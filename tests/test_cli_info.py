@@ -1,0 +1,58 @@
+"""``quadx info`` and ``quadx bench`` through the console entry point."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from quadx.cli import main
+
+
+def run_json(capsys, argv):
+    code = main(argv)
+    out = capsys.readouterr().out
+    assert code == 0
+    return json.loads(out)
+
+
+def test_info_json_contract(capsys, crazyflie):
+    data = run_json(capsys, ["info", "--preset", "crazyflie", "--json"])
+    for key in ("params", "omega_h", "l_x", "l_y", "mixer", "thrust_to_weight"):
+        assert key in data
+    assert data["omega_h"] == pytest.approx(math.sqrt(0.03 * 9.81 / (4 * 2.3e-8)), rel=1e-12)
+    assert set(data["params"]) >= {"m", "I_x", "I_y", "I_z", "l_x", "l_y", "c_T", "c_RD", "g", "omega_min", "omega_max"}
+    M = np.array(data["mixer"])
+    assert M.shape == (4, 4)
+    np.testing.assert_allclose(M[0], [2.3e-8] * 4)
+    np.testing.assert_allclose(M[1], crazyflie.l_y * 2.3e-8 * np.array([-1, 1, 1, -1]))
+    assert data["thrust_to_weight"] == pytest.approx(crazyflie.thrust_to_weight)
+
+
+def test_info_from_file_and_text(tmp_path, capsys):
+    f = tmp_path / "v.toml"
+    f.write_text(
+        "[params]\nm = 1.0\nI_x = 0.01\nI_y = 0.01\nI_z = 0.02\nl_x = 0.1\nl_y = 0.1\nc_T = 1e-5\nc_RD = 1e-7\n"
+    )
+    data = run_json(capsys, ["info", "--params", str(f), "--json"])
+    assert data["omega_h"] == pytest.approx(math.sqrt(9.81 / 4e-5))
+    assert main(["info", "--preset", "hummingbird"]) == 0
+    assert "omega_h" in capsys.readouterr().out
+
+
+def test_info_bad_preset_is_a_clear_error(capsys):
+    assert main(["info", "--preset", "nope"]) == 2
+    assert "unknown preset" in capsys.readouterr().err
+
+
+def test_bench_quick_json(capsys):
+    data = run_json(capsys, ["bench", "--only", "sim/rk4-rollout", "--quick", "--json"])
+    assert "machine" in data
+    (res,) = data["results"]
+    assert res["name"] == "sim/rk4-rollout" and res["steps_per_s"] > 0
+
+
+def test_bench_unknown_name(capsys):
+    assert main(["bench", "--only", "nope/none"]) == 2

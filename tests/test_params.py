@@ -1,0 +1,139 @@
+"""QuadParams: validation, presets, TOML loading, the corrected lever arms (erratum E3)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadx import ParameterError, QuadParams, list_presets
+from quadx.names import PARAM_NAMES
+
+BASE = dict(m=1.0, I_x=0.01, I_y=0.012, I_z=0.02, l_x=0.1, l_y=0.12, c_T=1e-5, c_RD=1e-7, omega_max=1000.0)
+
+
+def test_presets_ship_a_crazyflie_and_a_larger_airframe():
+    names = list_presets()
+    assert "crazyflie" in names
+    masses = [QuadParams.preset(n).m for n in names]
+    assert any(0.5 <= m <= 2.0 for m in masses)
+
+
+def test_crazyflie_preset_is_the_benchmark_vehicle(crazyflie):
+    assert (crazyflie.m, crazyflie.I_x, crazyflie.I_y, crazyflie.I_z) == (0.03, 1.43e-5, 1.43e-5, 2.89e-5)
+    assert (crazyflie.c_T, crazyflie.c_RD, crazyflie.g) == (2.3e-8, 7.8e-10, 9.81)
+    assert (crazyflie.omega_min, crazyflie.omega_max) == (0.0, 2500.0)
+    assert crazyflie.l_x == pytest.approx(0.043 / math.sqrt(2), rel=1e-15)
+    assert crazyflie.l_y == pytest.approx(0.043 / math.sqrt(2), rel=1e-15)
+
+
+def test_every_preset_number_has_a_source():
+    import tomllib
+    from importlib import resources
+
+    for name in list_presets():
+        data = tomllib.loads(resources.files("quadx.presets").joinpath(f"{name}.toml").read_text())
+        numbers = set(data["params"]) | set(data.get("arm", {}))
+        missing = numbers - set(data["sources"])
+        assert not missing, f"preset {name}: no source for {sorted(missing)}"
+
+
+def test_hover_speed_is_eq_4_1_4(crazyflie):
+    assert crazyflie.omega_h == pytest.approx(math.sqrt(0.03 * 9.81 / (4 * 2.3e-8)), rel=1e-15)
+
+
+@pytest.mark.parametrize("field", ["m", "I_x", "I_y", "I_z", "l_x", "l_y", "c_T", "c_RD", "g"])
+@pytest.mark.parametrize("value", [0.0, -1.0, math.nan, math.inf])
+def test_bad_positive_fields_name_the_field(field, value):
+    with pytest.raises(ParameterError, match=field):
+        QuadParams(**{**BASE, field: value})
+
+
+def test_rotor_limits_are_checked():
+    with pytest.raises(ParameterError, match="omega_min"):
+        QuadParams(**{**BASE, "omega_min": 1000.0})
+    with pytest.raises(ParameterError, match="omega_min"):
+        QuadParams(**{**BASE, "omega_min": -1.0})
+    with pytest.raises(ParameterError, match="omega_max"):
+        QuadParams(**{**BASE, "omega_max": math.nan})
+    with pytest.raises(ParameterError, match="real number"):
+        QuadParams(**{**BASE, "m": "heavy"})
+
+
+@pytest.mark.parametrize("spin", [(1, 1, -1, 1), (1, -1, 1), (2, -2, 1, -1)])
+def test_bad_spin_is_rejected(spin):
+    with pytest.raises(ParameterError, match="spin"):
+        QuadParams(**BASE, spin=spin)
+
+
+def test_frozen_and_with_validates(crazyflie):
+    with pytest.raises(AttributeError):
+        crazyflie.m = 1.0  # type: ignore[misc]
+    heavier = crazyflie.with_(m=0.04)
+    assert heavier.m == 0.04 and crazyflie.m == 0.03
+    with pytest.raises(ParameterError, match="m"):
+        crazyflie.with_(m=-1.0)
+
+
+def test_as_vector_follows_param_names(hummingbird):
+    vec = hummingbird.as_vector()
+    assert vec.shape == (len(PARAM_NAMES),)
+    for i, name in enumerate(PARAM_NAMES):
+        assert vec[i] == getattr(hummingbird, name)
+
+
+def test_from_arm_square_x_gives_l_over_sqrt2():
+    p = QuadParams.from_arm(0.2, 90.0, **{k: v for k, v in BASE.items() if k not in ("l_x", "l_y")})
+    assert p.l_x == pytest.approx(0.2 / math.sqrt(2), rel=1e-15)
+    assert p.l_y == pytest.approx(0.2 / math.sqrt(2), rel=1e-15)
+
+
+def test_from_arm_non_square_x_has_different_arms():
+    # Front arms 60 deg apart (a long, narrow X): rotors at x = l cos 30, y = l sin 30.
+    kw = {k: v for k, v in BASE.items() if k not in ("l_x", "l_y")}
+    p = QuadParams.from_arm(0.2, 60.0, **kw)
+    assert p.l_y == pytest.approx(0.2 * 0.5, rel=1e-14)  # roll arm: lateral offset
+    assert p.l_x == pytest.approx(0.2 * math.sqrt(3) / 2, rel=1e-14)  # pitch arm: longitudinal offset
+    assert p.l_x != pytest.approx(p.l_y)
+    assert QuadParams.from_arm(0.2, 60.0, 120.0, **kw) == p
+    with pytest.raises(ParameterError, match="180"):
+        QuadParams.from_arm(0.2, 60.0, 100.0, **kw)
+    with pytest.raises(ParameterError, match="angle_motor1_2"):
+        QuadParams.from_arm(0.2, 180.0, **kw)
+    with pytest.raises(TypeError, match="l_x"):
+        QuadParams.from_arm(0.2, 90.0, l_x=0.1, **kw)
+
+
+def test_unknown_preset_lists_the_known_ones():
+    with pytest.raises(ParameterError, match="crazyflie"):
+        QuadParams.preset("nope")
+
+
+def test_toml_roundtrip_and_errors(tmp_path):
+    good = tmp_path / "v.toml"
+    good.write_text(
+        "[params]\nm = 1.0\nI_x = 0.01\nI_y = 0.012\nI_z = 0.02\nc_T = 1e-5\nc_RD = 1e-7\nomega_max = 1000.0\n"
+        "[arm]\nl = 0.2\nangle_motor1_2 = 90.0\n"
+    )
+    p = QuadParams.from_toml(good)
+    assert p.l_x == pytest.approx(0.2 / math.sqrt(2))
+    assert np.isfinite(p.omega_h)
+    typo = tmp_path / "typo.toml"
+    typo.write_text("[params]\nmass = 1.0\n")
+    with pytest.raises(ParameterError, match="mass"):
+        QuadParams.from_toml(typo)
+    missing = tmp_path / "missing.toml"
+    missing.write_text("[params]\nm = 1.0\n")
+    with pytest.raises(ParameterError, match="I_x"):
+        QuadParams.from_toml(missing)
+    with pytest.raises(ParameterError, match="not found"):
+        QuadParams.from_toml(tmp_path / "absent.toml")
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[params\n")
+    with pytest.raises(ParameterError, match="TOML"):
+        QuadParams.from_toml(broken)
+
+
+def test_thrust_to_weight(crazyflie):
+    assert crazyflie.thrust_to_weight == pytest.approx(4 * 2.3e-8 * 2500**2 / (0.03 * 9.81))
