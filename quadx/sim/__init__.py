@@ -1,9 +1,49 @@
 """Closed-loop simulation: any controller (one protocol), the nonlinear plant, logs.
 
 Contract: a controller is any object with ``u = controller(t, x)``, ``reset()`` and
-``last_step`` (:class:`Controller`); the runner flies it on the nonlinear model's integrator.
+``last_step`` (:class:`Controller`); :func:`run_closed_loop` flies it on the nonlinear model's
+integrator (RK4 with the parameters folded in, by default) and returns a
+:class:`ClosedLoopResult` with trajectories, per-step :class:`StepRecord` logs and metrics.
+A reference is any callable ``reference(t) -> x_ref`` (12,); hover, point and step set-points are
+here, trajectory references in :mod:`quadx.mpc`.
+
+What it ignores: sensor noise and delay (the controller sees the true state at each sample),
+actuator dynamics (commands are held exactly over each sample).
 """
 
+from quadx.sim._open_loop import OpenLoop
 from quadx.sim._protocol import Controller, StepRecord
+from quadx.sim._references import (
+    PointReference,
+    Reference,
+    StepReference,
+    hover_reference,
+    point_reference,
+    step_reference,
+)
+from quadx.sim._runner import (
+    SETTLE_TOL_M,
+    ClosedLoopResult,
+    closed_loop_metrics,
+    plant_step,
+    run_closed_loop,
+    tilt_deg,
+)
 
-__all__ = ["Controller", "StepRecord"]
+__all__ = [
+    "SETTLE_TOL_M",
+    "ClosedLoopResult",
+    "Controller",
+    "OpenLoop",
+    "PointReference",
+    "Reference",
+    "StepRecord",
+    "StepReference",
+    "closed_loop_metrics",
+    "hover_reference",
+    "plant_step",
+    "point_reference",
+    "run_closed_loop",
+    "step_reference",
+    "tilt_deg",
+]

@@ -1,0 +1,58 @@
+"""``quadx lqr``: the hover LQR gain, closed-loop poles, controllability and the weights used."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from quadx.cli._common import add_params_arguments, params_from_args, print_json
+from quadx.linearize import design_lqr
+from quadx.names import STATE_NAMES
+
+
+def add_parser(sub) -> None:
+    """Register ``quadx lqr``."""
+    p = sub.add_parser(
+        "lqr",
+        help="design the hover LQR (python-control) and show its gain and poles",
+        description="Linearise the model at hover (exact CasADi Jacobians) and design an LQR with "
+        "Bryson's-rule weights through python-control.",
+        epilog="example: quadx lqr --preset crazyflie --json",
+    )
+    add_params_arguments(p)
+    p.add_argument("--dt", type=float, default=None, metavar="DT", help="discrete design (zoh, control.dlqr) at DT s")
+    p.add_argument("--inputs", choices=("rotors", "wrench"), default="rotors", help="design inputs (default rotors)")
+    p.add_argument("--plot", default=None, metavar="FILE", help="save the pole map (png, pdf, svg)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``quadx lqr``."""
+    params = params_from_args(args)
+    res = design_lqr(params, dt=args.dt, inputs=args.inputs)
+    data = res.to_dict()
+    if args.plot:
+        from quadx.viz import pole_map_figure, save_figure
+
+        poles = {"open loop": res.open_loop_poles, "closed loop": res.poles}
+        fig = pole_map_figure(poles, discrete=args.dt is not None)
+        data["plot"] = str(save_figure(fig, args.plot))
+        print(f"wrote {data['plot']}", file=sys.stderr)
+    if args.json:
+        print_json(data)
+        return 0
+    kind = "continuous (control.lqr)" if args.dt is None else f"discrete, dt = {args.dt:g} s (control.dlqr)"
+    print(f"LQR at hover, {kind}, inputs {args.inputs}, weights {data['weights']['rule']}")
+    c = res.controllability
+    print(f"controllability rank {c.rank}/{c.n_states}, smallest singular value {c.sigma_min:.3e}")
+    print("gain K (rows " + ", ".join(data["K_rows"]) + "):")
+    print("        " + " ".join(f"{n:>9s}" for n in STATE_NAMES))
+    for name, row in zip(data["K_rows"], res.K, strict=True):
+        print(f"{name:>7s} " + " ".join(f"{v:9.3g}" for v in row))
+    print("closed-loop poles:")
+    for z in np.sort_complex(res.poles):
+        print(f"  {z.real: .4f} {z.imag:+.4f}j")
+    return 0

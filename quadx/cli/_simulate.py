@@ -1,0 +1,182 @@
+"""``quadx simulate``: fly a controller on the nonlinear model and score the flight.
+
+Controllers and references are looked up in :data:`CONTROLLERS` and :data:`REFERENCES`; adding
+one is one line there (a factory), and ``--controller``/``--reference`` offer it.
+
+A controller factory is ``factory(params, reference, args) -> Controller`` where ``reference`` is
+the callable ``reference(t) -> x_ref`` (12,) and ``args`` the parsed options (``args.dt``,
+``args.horizon``, ``args.duration`` ...). A reference factory is ``factory(args) -> (reference,
+x0)`` with ``x0`` the default initial state (12,).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Callable
+
+import numpy as np
+
+from quadx.cli._common import add_params_arguments, params_from_args, print_json
+from quadx.errors import ParameterError
+from quadx.params import QuadParams
+from quadx.sim import (
+    Controller,
+    OpenLoop,
+    Reference,
+    hover_reference,
+    point_reference,
+    run_closed_loop,
+    step_reference,
+)
+
+__all__ = ["CONTROLLERS", "REFERENCES", "add_parser", "run", "simulate"]
+
+ControllerFactory = Callable[[QuadParams, Reference, argparse.Namespace], Controller]
+ReferenceFactory = Callable[[argparse.Namespace], tuple[Reference, np.ndarray]]
+
+
+def _open_loop(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
+    return OpenLoop(params)
+
+
+def _lqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
+    from quadx.linearize import LQRController, design_lqr
+
+    return LQRController(design_lqr(params), reference=reference)
+
+
+#: ``--controller`` name -> factory(params, reference, args) -> Controller.
+CONTROLLERS: dict[str, ControllerFactory] = {
+    "open-loop": _open_loop,
+    "lqr": _lqr,
+}
+
+
+def _hover_x0(reference: Reference) -> np.ndarray:
+    x0 = np.array(reference(0.0), dtype=float)
+    x0[3:6] = 0.0
+    x0[9:12] = 0.0
+    return x0
+
+
+def _target(args: argparse.Namespace, default: tuple[float, float, float]) -> tuple[float, float, float]:
+    return tuple(args.target) if getattr(args, "target", None) is not None else default
+
+
+def _ref_hover(args: argparse.Namespace) -> tuple[Reference, np.ndarray]:
+    ref = hover_reference(_target(args, (0.0, 0.0, 0.0)))
+    return ref, _hover_x0(ref)
+
+
+def _ref_point(args: argparse.Namespace) -> tuple[Reference, np.ndarray]:
+    return point_reference(_target(args, (1.0, 1.0, 1.0))), np.zeros(12)
+
+
+def _ref_step(args: argparse.Namespace) -> tuple[Reference, np.ndarray]:
+    ref = step_reference(_target(args, (1.0, 0.0, 0.0)), t_step=min(1.0, 0.2 * args.duration))
+    return ref, np.zeros(12)
+
+
+#: ``--reference`` name -> factory(args) -> (reference, default x0).
+REFERENCES: dict[str, ReferenceFactory] = {
+    "hover": _ref_hover,
+    "point": _ref_point,
+    "step": _ref_step,
+}
+
+
+def add_parser(sub) -> None:
+    """Register ``quadx simulate``."""
+    p = sub.add_parser(
+        "simulate",
+        help="fly a controller on the nonlinear model",
+        description="Fly a controller on the nonlinear model (RK4 plant) and report position RMSE, "
+        "settling time, max tilt, rotor saturation and solve times.",
+        epilog="example: quadx simulate --controller lqr --reference point --duration 5 --json",
+    )
+    add_params_arguments(p)
+    p.add_argument("--controller", choices=sorted(CONTROLLERS), default="lqr", help="controller (default lqr)")
+    p.add_argument("--reference", choices=sorted(REFERENCES), default="point", help="reference (default point)")
+    p.add_argument("--duration", type=float, default=5.0, metavar="S", help="flight time, s (default 5)")
+    p.add_argument("--dt", type=float, default=0.01, metavar="DT", help="control sample time, s (default 0.01)")
+    p.add_argument("--horizon", type=int, default=None, metavar="N", help="prediction horizon (MPC controllers)")
+    p.add_argument("--target", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"), help="set-point position, m")
+    p.add_argument("--x0", type=float, nargs=12, default=None, metavar="V", help="initial state (12 values, SI)")
+    p.add_argument("--plant", choices=("rk4", "euler", "cvodes"), default="rk4", help="plant integrator")
+    p.add_argument("--out", default=None, metavar="FILE", help="save the run to an .npz file")
+    p.add_argument("--plot", default=None, metavar="FILE", help="save a trajectory figure (png, pdf, svg)")
+    p.add_argument("--progress", action="store_true", help="progress bar on stderr")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def simulate(params: QuadParams, args: argparse.Namespace):
+    """Build the reference and controller named in ``args`` and fly them; the ClosedLoopResult."""
+    if args.controller not in CONTROLLERS:
+        raise ParameterError(f"unknown controller {args.controller!r}; available: {sorted(CONTROLLERS)}")
+    if args.reference not in REFERENCES:
+        raise ParameterError(f"unknown reference {args.reference!r}; available: {sorted(REFERENCES)}")
+    reference, x0 = REFERENCES[args.reference](args)
+    if args.x0 is not None:
+        x0 = np.asarray(args.x0, dtype=float)
+    controller = CONTROLLERS[args.controller](params, reference, args)
+    return run_closed_loop(
+        params,
+        controller,
+        x0,
+        args.duration,
+        args.dt,
+        reference=reference,
+        plant_method=args.plant,
+        progress=args.progress,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``quadx simulate``."""
+    params = params_from_args(args)
+    result = simulate(params, args)
+    m = result.metrics
+    report = {
+        "controller": args.controller,
+        "reference": args.reference,
+        "dt": args.dt,
+        "converged": result.converged(),
+        **m,
+        "final_state": result.X[-1],
+        "final_state_named": m["final_state"],
+        "message": result.message,
+    }
+    if args.out:
+        report["out"] = str(result.save(args.out))
+    if args.plot:
+        from quadx.viz import save_figure, trajectory_figure
+
+        report["plot"] = str(
+            save_figure(trajectory_figure(result, title=f"{args.controller} / {args.reference}"), args.plot)
+        )
+    if result.diverged:
+        print(f"quadx simulate: {result.message}", file=sys.stderr)
+    if args.json:
+        print_json(report)
+        return 0
+    st = m["settling_time_s"]
+    sm = m["solve_ms"]
+    lines = [
+        f"controller {args.controller}, reference {args.reference}, {m['duration_s']:g} s at dt = {args.dt:g} s",
+        f"position RMSE        {m['rmse_m']:.4f} m",
+        f"final position error {m['final_position_error_m']:.3e} m",
+        f"settling time        {'not settled' if st is None else f'{st:.2f} s'} (band {m['settle_tol_m']:g} m)",
+        f"max tilt             {m['max_tilt_deg']:.2f} deg",
+        f"saturation fraction  {m['saturation_fraction']:.3f}  "
+        f"(rotor speeds {m['min_rotor_speed']:.1f} .. {m['max_rotor_speed']:.1f} rad/s)",
+        f"solve time           median {sm['median']:.3f} ms, p90 {sm['p90']:.3f} ms, max {sm['max']:.3f} ms",
+        f"iterations (mean)    {m['mean_iterations']:.2f}, fallbacks {m['fallbacks']}",
+        "final state          " + " ".join(f"{k}={v:.4g}" for k, v in m["final_state"].items()),
+    ]
+    print("\n".join(lines))
+    for key in ("out", "plot"):
+        if key in report:
+            print(f"wrote {report[key]}", file=sys.stderr)
+    return 0

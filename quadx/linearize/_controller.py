@@ -1,0 +1,156 @@
+"""The LQR state-feedback law as a :class:`quadx.sim.Controller`: u = u_h - K (x - x_ref), saturated."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.linearize._lqr import LQRResult
+from quadx.model import build_model
+from quadx.names import NU, NX, STATE_INDEX, STATE_NAMES
+from quadx.sim import StepRecord
+
+__all__ = ["LQRController", "wrap_angle", "yaw_rotation"]
+
+_IPSI = STATE_INDEX["psi"]
+
+
+def wrap_angle(angle):
+    """Wrap an angle (rad, scalar or array) to (-pi, pi].
+
+    Examples
+    --------
+    >>> float(wrap_angle(3 * math.pi / 2)), float(wrap_angle(-math.pi))
+    (-1.5707963267948966, 3.141592653589793)
+    """
+    return math.pi - np.mod(math.pi - np.asarray(angle, dtype=float), 2 * math.pi)
+
+
+def yaw_rotation(psi: float) -> np.ndarray:
+    """T(psi), 12 x 12: rotates inertial position and velocity into a frame yawed by ``psi`` (rad).
+
+    Hover is an equilibrium at every yaw and the model is invariant under yaw rotations, so the
+    linearisation at yaw psi is A(psi) = T^-1 A(0) T, B(psi) = T^-1 B(0), and a gain designed at
+    yaw 0 becomes K(psi) = K(0) T(psi).
+    """
+    c, s = math.cos(psi), math.sin(psi)
+    Rt = np.array([[c, s], [-s, c]])  # Rz(psi)^T on the x-y plane
+    T = np.eye(NX)
+    T[0:2, 0:2] = Rt
+    T[3:5, 3:5] = Rt
+    return T
+
+
+class LQRController:
+    """LQR about hover, u = u_h - K (x - x_ref), clipped to [omega_min, omega_max].
+
+    The yaw error is wrapped to (-pi, pi] before the gain is applied. With ``yaw_scheduling`` the
+    gain follows the reference yaw exactly (K(psi_ref) = K T(psi_ref - psi_design), see
+    :func:`yaw_rotation`), so a reference at any heading is flown with the design's response.
+    A wrench design (``result.inputs == "wrench"``) commands [F_T, M_x, M_y, M_z] = w_h - K e,
+    turned into rotor speeds by the model's control allocation, then clipped.
+
+    Parameters
+    ----------
+    result : LQRResult
+        The design (:func:`design_lqr`).
+    reference : callable or array_like, optional
+        ``reference(t) -> x_ref`` (12,) with t in s, or a fixed x_ref (12,); default the design's
+        trim state.
+    yaw_scheduling : bool
+        Rotate the gain with the reference yaw (default True).
+
+    Attributes
+    ----------
+    last_step : StepRecord
+        Of the most recent call (``saturated``, ``solve_s``; ``extra["u_unsaturated"]``).
+
+    Examples
+    --------
+    >>> from quadx import QuadParams
+    >>> from quadx.linearize import design_lqr
+    >>> params = QuadParams.preset("crazyflie")
+    >>> ctrl = LQRController(design_lqr(params), reference=[0.1] + [0.0] * 11)
+    >>> u = ctrl(0.0, np.zeros(12))
+    >>> bool(np.all((u >= params.omega_min) & (u <= params.omega_max)))
+    True
+    """
+
+    def __init__(
+        self,
+        result: LQRResult,
+        *,
+        reference: Callable[[float], np.ndarray] | np.ndarray | None = None,
+        yaw_scheduling: bool = True,
+    ) -> None:
+        if not isinstance(result, LQRResult):
+            raise ParameterError(f"result must be an LQRResult, got {type(result).__name__}")
+        self.result = result
+        self.params = result.params
+        self.K = np.array(result.K, dtype=float)
+        if self.K.shape != (NU, NX):
+            raise ParameterError(f"result.K must be {NU} x {NX}, got {self.K.shape}")
+        self.u_h = np.array(result.trim.u if result.inputs == "rotors" else result.trim.wrench, dtype=float)
+        self.psi_design = float(result.trim.x[_IPSI])
+        self.yaw_scheduling = bool(yaw_scheduling)
+        self.omega_min = self.params.omega_min
+        self.omega_max = self.params.omega_max
+        self._model = build_model(self.params)
+        if reference is None:
+            reference = result.trim.x
+        if callable(reference):
+            self.reference = reference
+        else:
+            x_ref = self._check_ref(reference)
+            self.reference = lambda t, _x=x_ref: _x
+        self._psi_cached: float | None = None
+        self._K_cached = self.K
+        self.last_step = StepRecord()
+
+    @staticmethod
+    def _check_ref(x_ref) -> np.ndarray:
+        arr = np.asarray(x_ref, dtype=float)
+        if arr.shape != (NX,):
+            raise ParameterError(f"x_ref must have shape ({NX},) = {list(STATE_NAMES)}, got shape {arr.shape}")
+        if not np.isfinite(arr).all():
+            raise ParameterError(f"x_ref must be finite, got {arr.tolist()}")
+        return arr
+
+    def gain(self, psi_ref: float) -> np.ndarray:
+        """The gain used for a reference yaw ``psi_ref`` (rad), 4 x 12."""
+        if not self.yaw_scheduling:
+            return self.K
+        if psi_ref != self._psi_cached:
+            self._K_cached = self.K @ yaw_rotation(psi_ref - self.psi_design)
+            self._psi_cached = psi_ref
+        return self._K_cached
+
+    def reset(self) -> None:
+        """Nothing to clear (a static law); resets :attr:`last_step`."""
+        self.last_step = StepRecord()
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s)."""
+        t0 = time.perf_counter()
+        x = np.asarray(x, dtype=float)
+        if x.shape != (NX,):
+            raise ParameterError(f"x must have shape ({NX},), got shape {x.shape}")
+        x_ref = self._check_ref(self.reference(t))
+        e = x - x_ref
+        e[_IPSI] = wrap_angle(e[_IPSI])
+        v = self.u_h - self.gain(float(x_ref[_IPSI])) @ e
+        if self.result.inputs == "wrench":
+            omega_sq = np.asarray(self._model.allocation(v, self._model.p)[1], dtype=float).ravel()
+            omega = np.sign(omega_sq) * np.sqrt(np.abs(omega_sq))  # negative: infeasible, clipped below
+        else:
+            omega = v
+        u = np.clip(omega, self.omega_min, self.omega_max)
+        saturated = bool(np.any(u != omega))
+        self.last_step = StepRecord(
+            solve_s=time.perf_counter() - t0, saturated=saturated, extra={"u_unsaturated": omega}
+        )
+        return u

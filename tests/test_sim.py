@@ -1,0 +1,231 @@
+"""The closed-loop runner on the nonlinear model: consistency with the open-loop rollout, metrics,
+limits, divergence, references, and the LQR flying it back to hover."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from quadx.errors import ParameterError
+from quadx.linearize import LQRController, design_lqr
+from quadx.model import simulate
+from quadx.sim import (
+    ClosedLoopResult,
+    Controller,
+    OpenLoop,
+    StepRecord,
+    hover_reference,
+    point_reference,
+    run_closed_loop,
+    step_reference,
+    tilt_deg,
+)
+
+
+def hover_state(**values) -> np.ndarray:
+    from quadx.names import STATE_INDEX
+
+    x = np.zeros(12)
+    for k, v in values.items():
+        x[STATE_INDEX[k]] = v
+    return x
+
+
+@pytest.fixture(scope="module")
+def lqr_design():
+    from quadx import QuadParams
+
+    return design_lqr(QuadParams.preset("crazyflie"))
+
+
+def test_open_loop_matches_the_model_rollout(crazyflie):
+    """The runner's plant is the model's RK4 step: same states as quadx.model.simulate."""
+    u = np.full(4, crazyflie.omega_h)
+    u[[0, 2]] += 3.0  # a slow climb spinning up in yaw
+    x0 = hover_state(x=0.3, dz=0.1, phi=0.05)
+    res = run_closed_loop(crazyflie, OpenLoop(crazyflie, u), x0, 1.0, 0.01)
+    X = simulate(crazyflie, x0, np.tile(u, (100, 1)), 0.01, "rk4", compiled=False)
+    np.testing.assert_allclose(res.X, X, rtol=1e-13, atol=1e-13)
+    assert res.t.shape == (101,) and res.U.shape == (100, 4) and len(res.records) == 100
+
+
+def test_open_loop_hover_stays(crazyflie):
+    res = run_closed_loop(crazyflie, OpenLoop(crazyflie), hover_state(z=2.0), 2.0, 0.02)
+    assert np.abs(res.X - res.X[0]).max() < 1e-12
+    m = res.metrics
+    assert m["rmse_m"] < 1e-12 and m["settling_time_s"] == 0.0 and m["saturation_fraction"] == 0.0
+    assert m["final_state"]["z"] == pytest.approx(2.0)
+
+
+def test_lqr_is_a_controller(lqr_design):
+    assert isinstance(LQRController(lqr_design), Controller)
+    assert isinstance(OpenLoop(lqr_design.params), Controller)
+
+
+@pytest.mark.parametrize(
+    "x0",
+    [hover_state(x=1.0), hover_state(y=-1.0), hover_state(z=1.0), hover_state(x=1.0, y=1.0, z=1.0) / math.sqrt(3)],
+    ids=["x+1m", "y-1m", "z+1m", "xyz-1m"],
+)
+def test_lqr_returns_to_hover_from_a_1m_offset(crazyflie, lqr_design, x0):
+    res = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 5.0, 0.01)
+    assert not res.diverged and res.converged(1e-3)
+    assert res.metrics["final_position_error_m"] < 1e-3
+    assert np.abs(res.X[-1, 6:]).max() < 1e-3  # level and at rest
+    assert res.metrics["settling_time_s"] < 3.0
+
+
+@pytest.mark.parametrize(
+    "x0",
+    [hover_state(phi=math.radians(20)), hover_state(theta=math.radians(-20)),
+     hover_state(phi=math.radians(14.2), theta=math.radians(14.2))],
+    ids=["roll20", "pitch-20", "diag20"],
+)  # fmt: skip
+def test_lqr_recovers_from_a_20deg_tilt(crazyflie, lqr_design, x0):
+    assert tilt_deg(x0)[0] == pytest.approx(20.0, abs=0.1)
+    res = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 5.0, 0.01)
+    assert res.converged(1e-3)
+    assert tilt_deg(res.X[-1])[0] < 0.01
+    assert res.metrics["max_tilt_deg"] < 30.0
+
+
+def test_point_step_settles(crazyflie, lqr_design):
+    ref = point_reference((1.0, 1.0, 1.0))
+    res = run_closed_loop(crazyflie, LQRController(lqr_design, reference=ref), np.zeros(12), 5.0, 0.01)
+    m = res.metrics
+    assert m["settling_time_s"] is not None and m["settling_time_s"] < 3.0
+    assert m["final_position_error_m"] < 1e-3
+    np.testing.assert_allclose(res.X_ref[:, :3], np.ones((res.t.size, 3)))
+
+
+def test_step_reference_settles_after_the_step(crazyflie, lqr_design):
+    ref = step_reference((0.0, 1.0, 0.5), t_step=1.0)
+    res = run_closed_loop(crazyflie, LQRController(lqr_design, reference=ref), np.zeros(12), 4.0, 0.01)
+    assert np.abs(res.X[res.t < 1.0]).max() < 1e-12  # nothing moves before the step
+    st = res.metrics["settling_time_s"]
+    assert st is not None and 1.0 < st < 3.5
+
+
+def test_saturation_never_exceeds_the_rotor_limits(crazyflie, lqr_design):
+    """Falling 2 m/s, 2 m low, yawed 3 rad: the LQR hits its limits; clipped, never exceeded."""
+    x0 = hover_state(x=1.0, z=-2.0, dz=-2.0, psi=3.0, r=3.0)
+    res = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 6.0, 0.01)
+    assert res.U.min() >= crazyflie.omega_min and res.U.max() <= crazyflie.omega_max
+    assert res.metrics["saturation_fraction"] > 0.0
+    assert any(r.saturated for r in res.records)
+    unsat = np.array([r.extra["u_unsaturated"] for r in res.records])
+    assert unsat.max() > crazyflie.omega_max or unsat.min() < crazyflie.omega_min
+    assert res.converged(1e-2)
+
+
+def test_discrete_lqr_flies(crazyflie):
+    design = design_lqr(crazyflie, dt=0.02)
+    res = run_closed_loop(crazyflie, LQRController(design), hover_state(x=1.0), 5.0, 0.02)
+    assert res.converged(1e-3)
+
+
+def test_lqr_at_any_yaw_and_position(crazyflie, lqr_design):
+    """Yaw scheduling: hover at yaw 2.5 rad and z = 3 m is held like hover at yaw 0."""
+    ref = hover_reference((0.0, 0.0, 3.0), psi=2.5)
+    x0 = ref(0.0) + hover_state(x=1.0)
+    res = run_closed_loop(crazyflie, LQRController(lqr_design, reference=ref), x0, 5.0, 0.01)
+    c, s = math.cos(2.5), math.sin(2.5)  # the same offset seen in the yawed frame: Rz(2.5)^T [1, 0]
+    base = run_closed_loop(crazyflie, LQRController(lqr_design), hover_state(x=c, y=-s), 5.0, 0.01)
+    assert res.converged(1e-3)
+    assert res.metrics["rmse_m"] == pytest.approx(base.metrics["rmse_m"], rel=1e-6)
+
+
+class _Bad:
+    def __init__(self, u):
+        self.u = np.asarray(u, dtype=float)
+        self.last_step = StepRecord()
+
+    def reset(self):
+        pass
+
+    def __call__(self, t, x):
+        return self.u
+
+
+def test_runner_rejects_bad_commands(crazyflie):
+    with pytest.raises(ParameterError, match="omega_2"):
+        run_closed_loop(crazyflie, _Bad([1000.0, 3000.0, 1000.0, 1000.0]), np.zeros(12), 1.0, 0.01)
+    with pytest.raises(ParameterError, match="4 finite"):
+        run_closed_loop(crazyflie, _Bad([1000.0, 1000.0]), np.zeros(12), 1.0, 0.01)
+    with pytest.raises(ParameterError, match="4 finite"):
+        run_closed_loop(crazyflie, _Bad([np.nan] * 4), np.zeros(12), 1.0, 0.01)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"x0": np.full(12, np.nan)}, "non-finite"),
+        ({"x0": np.zeros(11)}, "shape"),
+        ({"dt": 0.0}, "dt"),
+        ({"dt": float("nan")}, "dt"),
+        ({"duration": -1.0}, "duration"),
+        ({"duration": 0.001}, "at least one"),
+        ({"plant_method": "rk5"}, "plant_method"),
+        ({"reference": np.zeros(3)}, "reference"),
+    ],
+)
+def test_runner_rejects_bad_arguments(crazyflie, kwargs, match):
+    args = {"x0": np.zeros(12), "duration": 1.0, "dt": 0.01}
+    args.update(kwargs)
+    with pytest.raises(ParameterError, match=match):
+        run_closed_loop(crazyflie, OpenLoop(crazyflie), args.pop("x0"), args.pop("duration"), args.pop("dt"), **args)
+
+
+def test_runner_rejects_a_non_controller(crazyflie):
+    with pytest.raises(ParameterError, match="Controller"):
+        run_closed_loop(crazyflie, object(), np.zeros(12), 1.0, 0.01)
+
+
+def test_divergence_ends_the_run_without_crashing(crazyflie):
+    """Rotors 1, 2 (front) fast, 3, 4 slow: the vehicle pitches over until the Euler singularity."""
+    u = [2500.0, 2500.0, 500.0, 500.0]
+    res = run_closed_loop(crazyflie, OpenLoop(crazyflie, u), np.zeros(12), 5.0, 0.01)
+    assert (res.diverged and "Euler" in res.message) or "non-finite" in res.message
+    assert res.t[-1] < 5.0 and res.X.shape[0] == res.t.size == res.U.shape[0] + 1
+    assert np.isfinite(res.X).all() and not res.converged()
+    assert res.metrics["settling_time_s"] is None
+
+
+def test_metrics_and_save(tmp_path, crazyflie, lqr_design):
+    res = run_closed_loop(crazyflie, LQRController(lqr_design), hover_state(x=0.5), 2.0, 0.01)
+    m = res.metrics
+    for key in ("rmse_m", "final_position_error_m", "max_tilt_deg", "saturation_fraction", "solve_ms",
+                "mean_iterations", "fallbacks", "final_state", "settling_time_s"):  # fmt: skip
+        assert key in m
+    assert set(m["solve_ms"]) == {"median", "p90", "max"}
+    assert 0 < m["solve_ms"]["median"] <= m["solve_ms"]["p90"] <= m["solve_ms"]["max"]
+    assert m["rmse_m"] == pytest.approx(np.sqrt(np.mean(res.position_error**2)))
+    assert m["max_tilt_deg"] == pytest.approx(tilt_deg(res.X).max())
+    path = res.save(tmp_path / "run.npz")
+    data = np.load(path)
+    np.testing.assert_array_equal(data["X"], res.X)
+    assert data["solve_s"].shape == (200,)
+    assert isinstance(res, ClosedLoopResult)
+
+
+def test_references():
+    r = step_reference((1.0, 2.0, 3.0), start=(0.0, 0.0, 1.0), t_step=0.5, psi=0.3)
+    assert r(0.49)[:3].tolist() == [0.0, 0.0, 1.0] and r(0.5)[:3].tolist() == [1.0, 2.0, 3.0]
+    assert r(1.0)[8] == 0.3 and r(0.0)[8] == 0.0
+    h = hover_reference((1.0, 0.0, 2.0), psi=1.0)
+    assert h(10.0).shape == (12,) and h(10.0)[8] == 1.0
+    with pytest.raises(ParameterError, match="target"):
+        point_reference((1.0, 2.0))
+    with pytest.raises(ParameterError, match="position"):
+        hover_reference((np.nan, 0.0, 0.0))
+    with pytest.raises(ParameterError, match="t_step"):
+        step_reference(t_step=-1.0)
+
+
+def test_open_loop_rejects_out_of_limit_speeds(crazyflie):
+    with pytest.raises(ParameterError, match="outside"):
+        OpenLoop(crazyflie, [3000.0] * 4)
+    with pytest.raises(ParameterError, match="4 finite"):
+        OpenLoop(crazyflie, [1.0, 2.0])
