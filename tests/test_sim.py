@@ -229,3 +229,80 @@ def test_open_loop_rejects_out_of_limit_speeds(crazyflie):
         OpenLoop(crazyflie, [3000.0] * 4)
     with pytest.raises(ParameterError, match="4 finite"):
         OpenLoop(crazyflie, [1.0, 2.0])
+
+
+# ------------------------------------------------------------------ experiments and figures
+def test_tilted_state_has_the_asked_tilt_and_pushes_away():
+    from quadx.model import build_model
+    from quadx.sim import tilted_state
+
+    for az in (0.0, 45.0, 90.0, 200.0):
+        x = tilted_state(2.0, 30.0, az)
+        assert tilt_deg(x)[0] == pytest.approx(30.0)
+        assert np.hypot(x[0], x[1]) == pytest.approx(2.0)
+        model = build_model()
+        acc = np.asarray(model.f(x, [model.params.omega_h] * 4, model.p)).ravel()[3:5]
+        assert acc @ x[0:2] > 0  # thrust pushes further from the origin
+
+
+def test_region_of_attraction_small_grid(crazyflie, lqr_design):
+    from quadx.sim import region_of_attraction
+
+    roa = region_of_attraction(
+        crazyflie,
+        lambda ref: LQRController(lqr_design, reference=ref),
+        tilts_deg=(0.0, 20.0),
+        offsets_m=(1.0, 20.0),
+        azimuths_deg=(0.0,),
+        duration=5.0,
+        dt=0.02,
+    )
+    assert roa.converged.shape == (2, 2, 1)
+    assert roa.converged[:, 0, 0].all()  # 1 m, up to 20 deg: back to hover
+    assert not roa.converged[:, 1, 0].any()  # 20 m away: the plain LQR tumbles
+    assert roa.fraction == 0.5 and roa.to_dict()["n_runs"] == 4
+    clipped = region_of_attraction(
+        crazyflie,
+        lambda ref: LQRController(lqr_design, reference=ref, max_position_error_m=2.0),
+        tilts_deg=(20.0,),
+        offsets_m=(20.0,),
+        azimuths_deg=(45.0,),
+        duration=25.0,
+        dt=0.02,
+    )
+    assert clipped.fraction == 1.0  # clipping the position error brings it home
+    with pytest.raises(ParameterError, match="tilts_deg"):
+        region_of_attraction(crazyflie, lambda ref: OpenLoop(crazyflie), tilts_deg=(95.0,))
+
+
+def test_step_responses_and_figures(tmp_path, crazyflie, lqr_design):
+    from quadx.sim import step_responses
+    from quadx.viz import pole_map_figure, roa_figure, save_figure, step_response_figure, trajectory_figure
+
+    steps = step_responses(crazyflie, lambda ref: LQRController(lqr_design, reference=ref), duration=3.0, dt=0.02)
+    assert set(steps) == {"x", "y", "z", "psi"}
+    for axis, res in steps.items():
+        assert res.converged(0.05)
+        i = "xyz".index(axis) if axis != "psi" else 8
+        assert res.X[-1, i] == pytest.approx(res.X_ref[-1, i], abs=0.02)
+    figs = {
+        "steps": step_response_figure(steps),
+        "poles": pole_map_figure({"open": lqr_design.open_loop_poles, "closed": lqr_design.poles}),
+        "dpoles": pole_map_figure({"closed": design_lqr(crazyflie, dt=0.02).poles}, discrete=True),
+        "traj": trajectory_figure(steps["x"]),
+    }
+    from quadx.sim import region_of_attraction
+
+    roa = region_of_attraction(
+        crazyflie, lambda ref: OpenLoop(crazyflie), tilts_deg=(0.0,), offsets_m=(0.0, 1.0), azimuths_deg=(0.0,),
+        duration=0.5, dt=0.05,
+    )  # fmt: skip
+    figs["roa"] = roa_figure(roa)
+    assert roa.converged[0, 0, 0] and not roa.converged[0, 1, 0]
+    for name, fig in figs.items():
+        for ax in fig.axes:
+            if ax.get_label() == "<colorbar>":
+                continue
+            assert "[" in ax.get_xlabel() and "[" in ax.get_ylabel(), (name, ax.get_xlabel(), ax.get_ylabel())
+        path = save_figure(fig, tmp_path / f"{name}.png")
+        assert path.stat().st_size > 1000

@@ -25,6 +25,22 @@ def add_parser(sub) -> None:
     p.add_argument("--dt", type=float, default=None, metavar="DT", help="discrete design (zoh, control.dlqr) at DT s")
     p.add_argument("--inputs", choices=("rotors", "wrench"), default="rotors", help="design inputs (default rotors)")
     p.add_argument("--plot", default=None, metavar="FILE", help="save the pole map (png, pdf, svg)")
+    p.add_argument(
+        "--step-plot", default=None, metavar="FILE", help="fly 1 m / 45 deg steps per axis and save the responses"
+    )
+    p.add_argument(
+        "--roa",
+        action="store_true",
+        help="scan the region of attraction on the nonlinear model (initial tilt x offset; a few seconds)",
+    )
+    p.add_argument("--roa-plot", default=None, metavar="FILE", help="save the region-of-attraction map (implies --roa)")
+    p.add_argument(
+        "--max-position-error",
+        type=float,
+        default=None,
+        metavar="M",
+        help="clip the position error to M metres in the controller of --roa/--step-plot (default: plain LQR)",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
 
@@ -41,6 +57,26 @@ def run(args: argparse.Namespace) -> int:
         fig = pole_map_figure(poles, discrete=args.dt is not None)
         data["plot"] = str(save_figure(fig, args.plot))
         print(f"wrote {data['plot']}", file=sys.stderr)
+    if args.step_plot or args.roa or args.roa_plot:
+        from quadx.linearize import LQRController
+        from quadx.sim import region_of_attraction, step_responses
+        from quadx.viz import roa_figure, save_figure, step_response_figure
+
+        def make_controller(reference):
+            return LQRController(res, reference=reference, max_position_error_m=args.max_position_error)
+
+        if args.step_plot:
+            steps = step_responses(params, make_controller, dt=args.dt or 0.01)
+            data["step_settling_s"] = {k: r.metrics["settling_time_s"] for k, r in steps.items()}
+            data["step_plot"] = str(save_figure(step_response_figure(steps), args.step_plot))
+            print(f"wrote {data['step_plot']}", file=sys.stderr)
+        if args.roa or args.roa_plot:
+            roa = region_of_attraction(params, make_controller, dt=args.dt or 0.01, progress=not args.json)
+            data["roa"] = roa.to_dict()
+            data["roa"]["max_position_error_m"] = args.max_position_error
+            if args.roa_plot:
+                data["roa_plot"] = str(save_figure(roa_figure(roa), args.roa_plot))
+                print(f"wrote {data['roa_plot']}", file=sys.stderr)
     if args.json:
         print_json(data)
         return 0
@@ -55,4 +91,13 @@ def run(args: argparse.Namespace) -> int:
     print("closed-loop poles:")
     for z in np.sort_complex(res.poles):
         print(f"  {z.real: .4f} {z.imag:+.4f}j")
+    if "roa" in data:
+        r = data["roa"]
+        print(
+            f"region of attraction: {100 * r['fraction_converged']:.1f}% of {r['n_runs']} runs converge "
+            f"({r['n_diverged']} diverged); fraction per tilt (rows, deg) x offset (columns, m):"
+        )
+        print("       " + " ".join(f"{v:5g}" for v in r["offsets_m"]))
+        for tilt, row in zip(r["tilts_deg"], r["fraction_map"], strict=True):
+            print(f"  {tilt:4g} " + " ".join(f"{v:5.2f}" for v in row))
     return 0

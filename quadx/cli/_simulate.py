@@ -43,7 +43,9 @@ def _open_loop(params: QuadParams, reference: Reference, args: argparse.Namespac
 def _lqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
     from quadx.linearize import LQRController, design_lqr
 
-    return LQRController(design_lqr(params), reference=reference)
+    return LQRController(
+        design_lqr(params), reference=reference, max_position_error_m=getattr(args, "max_position_error", None)
+    )
 
 
 #: ``--controller`` name -> factory(params, reference, args) -> Controller.
@@ -103,6 +105,9 @@ def add_parser(sub) -> None:
     p.add_argument("--horizon", type=int, default=None, metavar="N", help="prediction horizon (MPC controllers)")
     p.add_argument("--target", type=float, nargs=3, default=None, metavar=("X", "Y", "Z"), help="set-point position, m")
     p.add_argument("--x0", type=float, nargs=12, default=None, metavar="V", help="initial state (12 values, SI)")
+    p.add_argument(
+        "--max-position-error", type=float, default=None, metavar="M", help="lqr: clip the position error to M m"
+    )
     p.add_argument("--plant", choices=("rk4", "euler", "cvodes"), default="rk4", help="plant integrator")
     p.add_argument("--out", default=None, metavar="FILE", help="save the run to an .npz file")
     p.add_argument("--plot", default=None, metavar="FILE", help="save a trajectory figure (png, pdf, svg)")

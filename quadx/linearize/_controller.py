@@ -63,6 +63,10 @@ class LQRController:
         trim state.
     yaw_scheduling : bool
         Rotate the gain with the reference yaw (default True).
+    max_position_error_m : float, optional
+        If given, the position error x - x_ref (m) is scaled down to at most this norm before the
+        gain is applied: far from the target the vehicle then flies towards it as if it were that
+        close, which widens the region of attraction. Default ``None``: the plain LQR law.
 
     Attributes
     ----------
@@ -86,6 +90,7 @@ class LQRController:
         *,
         reference: Callable[[float], np.ndarray] | np.ndarray | None = None,
         yaw_scheduling: bool = True,
+        max_position_error_m: float | None = None,
     ) -> None:
         if not isinstance(result, LQRResult):
             raise ParameterError(f"result must be an LQRResult, got {type(result).__name__}")
@@ -97,6 +102,11 @@ class LQRController:
         self.u_h = np.array(result.trim.u if result.inputs == "rotors" else result.trim.wrench, dtype=float)
         self.psi_design = float(result.trim.x[_IPSI])
         self.yaw_scheduling = bool(yaw_scheduling)
+        if max_position_error_m is not None:
+            max_position_error_m = float(max_position_error_m)
+            if not (math.isfinite(max_position_error_m) and max_position_error_m > 0):
+                raise ParameterError(f"max_position_error_m must be positive and finite, got {max_position_error_m!r}")
+        self.max_position_error_m = max_position_error_m
         self.omega_min = self.params.omega_min
         self.omega_max = self.params.omega_max
         self._model = build_model(self.params)
@@ -142,6 +152,10 @@ class LQRController:
         x_ref = self._check_ref(self.reference(t))
         e = x - x_ref
         e[_IPSI] = wrap_angle(e[_IPSI])
+        if self.max_position_error_m is not None:
+            dist = float(np.linalg.norm(e[0:3]))
+            if dist > self.max_position_error_m:
+                e[0:3] *= self.max_position_error_m / dist
         v = self.u_h - self.gain(float(x_ref[_IPSI])) @ e
         if self.result.inputs == "wrench":
             omega_sq = np.asarray(self._model.allocation(v, self._model.p)[1], dtype=float).ravel()

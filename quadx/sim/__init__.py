@@ -11,6 +11,13 @@ What it ignores: sensor noise and delay (the controller sees the true state at e
 actuator dynamics (commands are held exactly over each sample).
 """
 
+from quadx.sim._experiments import (
+    ControllerFactory,
+    RegionOfAttraction,
+    region_of_attraction,
+    step_responses,
+    tilted_state,
+)
 from quadx.sim._open_loop import OpenLoop
 from quadx.sim._protocol import Controller, StepRecord
 from quadx.sim._references import (
@@ -34,16 +41,21 @@ __all__ = [
     "SETTLE_TOL_M",
     "ClosedLoopResult",
     "Controller",
+    "ControllerFactory",
     "OpenLoop",
     "PointReference",
     "Reference",
+    "RegionOfAttraction",
     "StepRecord",
     "StepReference",
     "closed_loop_metrics",
     "hover_reference",
     "plant_step",
     "point_reference",
+    "region_of_attraction",
     "run_closed_loop",
     "step_reference",
+    "step_responses",
     "tilt_deg",
+    "tilted_state",
 ]

@@ -8,9 +8,17 @@ and units; :func:`save_figure` writes it.
 from quadx.viz._closed_loop import (
     new_figure,
     pole_map_figure,
+    roa_figure,
     save_figure,
     step_response_figure,
     trajectory_figure,
 )
 
-__all__ = ["new_figure", "pole_map_figure", "save_figure", "step_response_figure", "trajectory_figure"]
+__all__ = [
+    "new_figure",
+    "pole_map_figure",
+    "roa_figure",
+    "save_figure",
+    "step_response_figure",
+    "trajectory_figure",
+]

@@ -13,11 +13,28 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-__all__ = ["new_figure", "pole_map_figure", "save_figure", "step_response_figure", "trajectory_figure"]
+__all__ = [
+    "new_figure",
+    "pole_map_figure",
+    "roa_figure",
+    "save_figure",
+    "step_response_figure",
+    "trajectory_figure",
+]
 
 
 def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8.0, 6.0), **kwargs):
-    """A Figure on an Agg canvas and its axes (``Figure.subplots``), no pyplot state."""
+    """A Figure on an Agg canvas and its axes (``Figure.subplots``), no pyplot state.
+
+    Parameters
+    ----------
+    nrows, ncols : int
+        Grid of axes.
+    figsize : tuple of float
+        Width and height, inches.
+    **kwargs
+        Passed to ``Figure.subplots``.
+    """
     fig = Figure(figsize=figsize, layout="constrained")
     FigureCanvasAgg(fig)
     axes = fig.subplots(nrows, ncols, squeeze=False, **kwargs)
@@ -25,7 +42,7 @@ def new_figure(nrows: int = 1, ncols: int = 1, *, figsize=(8.0, 6.0), **kwargs):
 
 
 def save_figure(fig: Figure, path: str | Path, *, dpi: int = 120) -> Path:
-    """Write ``fig`` to ``path`` (format from the suffix) and return the path."""
+    """Write ``fig`` to ``path`` (format from the suffix, resolution ``dpi``) and return the path."""
     path = Path(path)
     fig.savefig(path, dpi=dpi)
     return path
@@ -35,7 +52,7 @@ def trajectory_figure(result, *, title: str | None = None) -> Figure:
     """Position, attitude and rotor speeds of a :class:`quadx.sim.ClosedLoopResult`, with references.
 
     Panels: x, y, z (m) against the reference; phi, theta, psi (deg); rotor speeds (rad/s) with the
-    limits; the x-y ground track (m).
+    limits; the x-y ground track (m). ``title`` replaces the default (the run's RMSE and tilt).
     """
     fig, ax = new_figure(2, 2, figsize=(11.0, 7.5))
     t, X, R = result.t, result.X, result.X_ref
@@ -82,6 +99,8 @@ def step_response_figure(responses: Mapping[str, object], *, title: str = "step 
     responses : mapping
         Axis name (``"x"``, ``"y"``, ``"z"``, ``"psi"``) -> :class:`quadx.sim.ClosedLoopResult` of a
         step in that axis; the axis is plotted against its reference (m, or deg for angles).
+    title : str
+        Figure title.
     """
     from quadx.names import STATE_INDEX
 
@@ -94,7 +113,7 @@ def step_response_figure(responses: Mapping[str, object], *, title: str = "step 
         a.plot(res.t, scale * res.X[:, i], label="nonlinear closed loop")
         a.plot(res.t, scale * res.X_ref[:, i], ls="--", color="k", lw=1, label="reference")
         st = res.metrics.get("settling_time_s") if axis in ("x", "y", "z") else None
-        label = f"{axis} (settles {st:.2f} s)" if st else axis
+        label = f"{axis} (within band from t = {st:.2f} s)" if st else axis
         a.set(xlabel="time t [s]", ylabel=f"{axis} [{unit}]", title=label)
         a.grid(True, alpha=0.3)
     ax[0, 0].legend(loc="best", fontsize="small")
@@ -105,8 +124,8 @@ def step_response_figure(responses: Mapping[str, object], *, title: str = "step 
 def pole_map_figure(poles_sets: Mapping[str, Sequence[complex]], *, discrete: bool = False) -> Figure:
     """Pole map: each named set of poles (e.g. open loop, closed loop) in the complex plane.
 
-    Continuous poles are in 1/s (stable left of the imaginary axis); with ``discrete`` the unit
-    circle is drawn (stable inside it).
+    ``poles_sets`` maps a label to poles. Continuous poles are in 1/s (stable left of the
+    imaginary axis); with ``discrete`` the unit circle is drawn (stable inside it).
     """
     fig, ax = new_figure(1, 1, figsize=(6.5, 5.0))
     a = ax[0, 0]
@@ -126,4 +145,23 @@ def pole_map_figure(poles_sets: Mapping[str, Sequence[complex]], *, discrete: bo
     a.grid(True, alpha=0.3)
     a.legend(loc="best")
     a.set_title("pole map (discrete)" if discrete else "pole map (continuous)")
+    return fig
+
+
+def roa_figure(roa, *, title: str | None = None) -> Figure:
+    """Region of attraction: fraction converged per initial tilt (deg) and position offset (m).
+
+    ``roa`` is a :class:`quadx.sim.RegionOfAttraction`; each cell averages its azimuths.
+    """
+    fig, ax = new_figure(1, 1, figsize=(7.0, 5.0))
+    a = ax[0, 0]
+    frac = roa.fraction_map
+    im = a.imshow(frac, origin="lower", aspect="auto", cmap="RdYlGn", vmin=0.0, vmax=1.0)
+    a.set_xticks(range(roa.offsets_m.size), [f"{v:g}" for v in roa.offsets_m])
+    a.set_yticks(range(roa.tilts_deg.size), [f"{v:g}" for v in roa.tilts_deg])
+    for (i, j), v in np.ndenumerate(frac):
+        a.text(j, i, f"{v:.2g}", ha="center", va="center", fontsize="small")
+    a.set(xlabel="initial horizontal offset [m]", ylabel="initial tilt (away from target) [deg]")
+    fig.colorbar(im, ax=a, label="fraction converged [-]")
+    a.set_title(title or f"region of attraction: {100 * roa.fraction:.0f}% of {roa.converged.size} runs converge")
     return fig
