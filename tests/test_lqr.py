@@ -216,3 +216,26 @@ def test_controller_rejects_bad_input(design):
     with pytest.raises(ParameterError, match="finite"):
         bad(0.0, np.zeros(12))
     assert isinstance(design, LQRResult)
+
+
+def test_small_offset_flight_equals_the_linear_closed_loop(crazyflie):
+    """Near hover the nonlinear closed loop is the linear one: python-control's response of
+    (Ad - Bd K) from the same millimetre offset, within 1% of each state's range."""
+    import control
+
+    from quadx.sim import run_closed_loop
+
+    res = design_lqr(crazyflie, dt=0.01)
+    x0 = np.zeros(12)
+    x0[[0, 1, 2, 6, 8]] = [1e-3, -2e-3, 1e-3, 1e-3, 2e-3]
+    flight = run_closed_loop(crazyflie, LQRController(res), x0, 2.0, 0.01, substeps=4)
+    cl = control.ss(np.asarray(res.sys.A) - np.asarray(res.sys.B) @ res.K, np.zeros((12, 1)), np.eye(12), 0, dt=0.01)
+    lin = control.initial_response(cl, T=flight.t, X0=x0).states.T
+    scale = np.abs(lin).max(axis=0)
+    assert (np.abs(flight.X - lin).max(axis=0) <= 1e-2 * scale + 1e-12).all()
+
+
+def test_no_rotor_headroom_is_a_clear_error(crazyflie):
+    with pytest.raises(ParameterError, match="headroom"):
+        design_lqr(crazyflie.with_(omega_max=crazyflie.omega_h))
+    design_lqr(crazyflie.with_(omega_max=crazyflie.omega_h), max_deviation=dict.fromkeys(INPUT_NAMES, 100.0))

@@ -306,3 +306,19 @@ def test_step_responses_and_figures(tmp_path, crazyflie, lqr_design):
             assert "[" in ax.get_xlabel() and "[" in ax.get_ylabel(), (name, ax.get_xlabel(), ax.get_ylabel())
         path = save_figure(fig, tmp_path / f"{name}.png")
         assert path.stat().st_size > 1000
+
+
+def test_runner_rejects_a_bad_reference_and_copies_records(crazyflie, lqr_design):
+    with pytest.raises(ParameterError, match="reference"):
+        run_closed_loop(crazyflie, OpenLoop(crazyflie), np.zeros(12), 0.1, 0.01, reference=lambda t: 0.0)
+
+    class Reusing(OpenLoop):
+        """Mutates one StepRecord in place: the runner must still log each step."""
+
+        def __call__(self, t, x):
+            self.last_step.iterations = round(t * 100)
+            return super().__call__(t, x)
+
+    res = run_closed_loop(crazyflie, Reusing(crazyflie), np.zeros(12), 0.05, 0.01, reset=False)
+    assert [r.iterations for r in res.records] == [0, 1, 2, 3, 4]
+    assert res.metrics["mean_iterations"] == 2.0

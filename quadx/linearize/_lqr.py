@@ -71,8 +71,11 @@ def default_input_deviation(params: QuadParams, inputs: InputKind = "rotors") ->
     """
     omega_h = params.omega_h
     headroom = min(omega_h - params.omega_min, params.omega_max - omega_h)
-    if not math.isfinite(headroom):
-        headroom = omega_h - params.omega_min
+    if not headroom > 0:
+        raise ParameterError(
+            f"hover speed omega_h = {omega_h:g} rad/s leaves no headroom in [omega_min, omega_max] = "
+            f"[{params.omega_min:g}, {params.omega_max:g}]; give the input deviations with max_deviation="
+        )
     d = INPUT_HEADROOM_FRACTION * headroom
     if inputs == "rotors":
         return dict.fromkeys(INPUT_NAMES, d)
@@ -293,11 +296,11 @@ def design_lqr(
     lin = linearize(params, trim.x, trim.u if inputs == "rotors" else trim.wrench, inputs=inputs)
     names_u = INPUT_NAMES if inputs == "rotors" else WRENCH_NAMES
     dev_x = dict(DEFAULT_STATE_DEVIATION)
-    dev_u = default_input_deviation(params, inputs)
-    if max_deviation is not None:
-        _check_names(max_deviation, STATE_NAMES + names_u, "state or input")
-        for name, value in max_deviation.items():
-            (dev_x if name in dev_x else dev_u)[name] = _positive(name, value, "allowed deviation")
+    given = dict(max_deviation or {})
+    _check_names(given, STATE_NAMES + names_u, "state or input")
+    dev_u = {} if all(n in given for n in names_u) else default_input_deviation(params, inputs)
+    for name, value in given.items():
+        (dev_x if name in dev_x else dev_u)[name] = _positive(name, value, "allowed deviation")
     Qb, Rb = bryson_weights(dev_x, dev_u, input_names=names_u)
     Qm = _weight_matrix(Qb, Q, STATE_NAMES, "state")
     Rm = _weight_matrix(Rb, R, names_u, "input")

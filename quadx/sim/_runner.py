@@ -8,6 +8,7 @@ folded in) advances the state. A controller is in the loop, so the loop is a Pyt
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import sys
@@ -205,6 +206,13 @@ def _reference_fn(reference, controller, x0: np.ndarray) -> Callable[[float], np
     return lambda t: fixed
 
 
+def _eval_reference(ref: Callable[[float], np.ndarray], t: float) -> np.ndarray:
+    r = np.asarray(ref(float(t)), dtype=float)
+    if r.shape != (NX,) or not np.isfinite(r).all():
+        raise ParameterError(f"reference({t:g}) must be a finite state of shape ({NX},), got shape {r.shape}: {r!r}")
+    return r
+
+
 def run_closed_loop(
     params: QuadParams,
     controller: Controller,
@@ -304,7 +312,7 @@ def run_closed_loop(
         bar = tqdm(total=n, file=sys.stderr, desc="closed loop", unit="step", leave=False)
     diverged, message, k_end = False, "", n
     for k in range(n):
-        X_ref[k] = ref(t[k])
+        X_ref[k] = _eval_reference(ref, t[k])
         u = np.asarray(controller(float(t[k]), X[k].copy()), dtype=float)
         if u.shape != (NU,) or not np.isfinite(u).all():
             raise ParameterError(f"controller returned {u!r} at step {k} (t = {t[k]:g} s): need 4 finite rotor speeds")
@@ -316,7 +324,8 @@ def run_closed_loop(
                 f"[omega_min, omega_max] = [{lo:g}, {hi:g}]"
             )
         U[k] = u
-        records.append(getattr(controller, "last_step", None) or StepRecord())
+        rec = getattr(controller, "last_step", None)
+        records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
         x_next = np.asarray(step(X[k], u), dtype=float).ravel()
         if not np.isfinite(x_next).all() or abs(x_next[_ITHETA]) >= THETA_LIMIT:
             diverged, k_end = True, k
@@ -334,7 +343,7 @@ def run_closed_loop(
     if diverged:
         t, X, U, X_ref = t[: k_end + 1], X[: k_end + 1], U[:k_end], X_ref[: k_end + 1]
         records = records[:k_end]
-    X_ref[-1] = ref(t[-1])
+    X_ref[-1] = _eval_reference(ref, t[-1])
     result = ClosedLoopResult(
         t=t, X=X, U=U, X_ref=X_ref, records=records, dt=dt, params=params, diverged=diverged, message=message
     )
