@@ -36,6 +36,9 @@ from quadx.sim import Controller, StepRecord
 
 __all__ = ["NMPC", "NMPCPrediction", "ipopt_options", "lqr_terminal_cost"]
 
+#: IPOPT statuses after which the returned iterate is still a good place to continue from.
+_RESUMABLE = frozenset({"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"})
+
 log = logging.getLogger(__name__)
 
 #: IPOPT options of every solve, chosen for speed on this small, well-scaled problem.
@@ -213,8 +216,10 @@ class NMPC:
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
         """Forget the previous plan (the next solve is cold) and zero the counters."""
-        self._plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._plan_age = 0
+        self._plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # last converged solution
+        self._plan_age = 0  # steps since it was computed
+        self._warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # where the next solve starts
+        self._warm_age = 0
         self._prediction: NMPCPrediction | None = None
         self.n_solves = self.n_failures = self.n_fallbacks = 0
         self.last_step = StepRecord()
@@ -246,7 +251,7 @@ class NMPC:
             check_reference(self.reference, self.params, times)
         p = np.concatenate([x, X_ref.ravel()])
 
-        warm = self._plan is not None and self.settings.warm_start
+        warm = self._warm is not None and self.settings.warm_start
         if warm:
             w0, lam_x0, lam_g0 = self._shifted(x)
             solver = self.solver
@@ -267,16 +272,24 @@ class NMPC:
         self.n_solves += 1
 
         fallback = None
-        if success:
-            w = np.asarray(sol["x"], dtype=float).ravel()
-            self._plan = (w, np.asarray(sol["lam_x"]).ravel(), np.asarray(sol["lam_g"]).ravel())
-            self._plan_age = 0
-            self._prediction = self._make_prediction(w, times, X_ref)
-            u = self._input(w, 0)
+        iterate = self._iterate(sol)
+        if success and iterate is not None:
+            self._plan = self._warm = iterate
+            self._plan_age = self._warm_age = 0
+            self._prediction = self._make_prediction(iterate[0], times, X_ref)
+            u = self._input(iterate[0], 0)
         else:
+            success = False
             self.n_failures += 1
             self.n_fallbacks += 1
             u, fallback = self._fall_back(t, x)
+            if iterate is not None and status in _RESUMABLE:
+                # Not converged but still a sound point: the next solve continues from it.
+                self._warm, self._warm_age = iterate, 0
+            elif self._warm is not None:
+                self._warm_age += 1
+                if self._warm_age >= self.settings.N - 1:
+                    self._warm = None
         u_clipped = np.clip(u, self._u_lo, self._u_hi)
         tol = 1e-6 * max(1.0, self.ocp.omega_h)
         saturated = bool(np.any(u_clipped <= self._u_lo + tol) or np.any(u_clipped >= self._u_hi - tol))
@@ -312,10 +325,18 @@ class NMPC:
             w[k * NZ : k * NZ + NX] = xs
         return w
 
+    @staticmethod
+    def _iterate(sol) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """The primal-dual point IPOPT returned, or None if there is none or it is not finite."""
+        if sol is None:
+            return None
+        out = tuple(np.asarray(sol[k], dtype=float).ravel() for k in ("x", "lam_x", "lam_g"))
+        return out if all(np.isfinite(a).all() for a in out) else None
+
     def _shifted(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The stored plan shifted by its age + 1 intervals, primal and dual."""
-        w, lam_x, lam_g = self._plan
-        N, m = self.settings.N, self._plan_age + 1
+        """The warm-start point shifted by its age + 1 intervals, primal and dual."""
+        w, lam_x, lam_g = self._warm
+        N, m = self.settings.N, self._warm_age + 1
         cut = m * NZ
         last_v = w[(N - 1) * NZ + NX : N * NZ]
         x_last = w[N * NZ :]
@@ -336,7 +357,7 @@ class NMPC:
         if self._plan is not None and self._plan_age + 1 < N:
             self._plan_age += 1
             return self._input(self._plan[0], self._plan_age), "shifted-plan"
-        self._plan = None  # used up: the next solve starts cold
+        self._plan = None  # used up
         if self.fallback is not None and not isinstance(self.fallback, str):
             name = "lqr" if type(self.fallback).__name__ == "LQRController" else type(self.fallback).__name__
             return np.asarray(self.fallback(t, x), dtype=float).ravel(), name

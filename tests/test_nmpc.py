@@ -1,0 +1,176 @@
+"""The NMPC with real IPOPT: oracles (LQR near hover, CasADi's own derivatives), tracking, failures."""
+
+from __future__ import annotations
+
+import casadi as ca
+import control
+import numpy as np
+import pytest
+
+from quadx.errors import ParameterError
+from quadx.linearize import LQRController, design_lqr
+from quadx.model import build_model, fold_params, make_step
+from quadx.mpc import (
+    DEFAULT_Q,
+    NMPC,
+    InfeasibleReferenceError,
+    NMPCSettings,
+    build_shooting_nlp,
+    figure8_reference,
+    hover_reference,
+    point_reference,
+)
+from quadx.sim import run_closed_loop, tilt_deg
+
+DT = 0.05
+Q = np.diag(DEFAULT_Q)
+
+
+def _hover_state(z: float = 1.0) -> np.ndarray:
+    x = np.zeros(12)
+    x[2] = z
+    return x
+
+
+def _small_error(d: float) -> np.ndarray:
+    e = np.zeros(12)
+    e[[0, 1, 2, 4, 8]] = [d, -0.5 * d, 0.3 * d, -d, d]
+    return e
+
+
+@pytest.fixture(scope="module")
+def dlqr_oracle(crazyflie):
+    """Discrete LQR on the CasADi Jacobians of the model's own RK4 step at hover (control.dlqr)."""
+    model = build_model(crazyflie)
+    step = fold_params(make_step(model.f, DT, "rk4", 1), model.p)
+    x, u = ca.SX.sym("x", 12), ca.SX.sym("u", 4)
+    AB = ca.Function("AB", [x, u], [ca.jacobian(step(x, u), x), ca.jacobian(step(x, u), u)])
+    A, B = (np.asarray(M) for M in AB(_hover_state(), np.full(4, crazyflie.omega_h)))
+    K, S, _ = control.dlqr(A, B, Q, 1e-6 * np.eye(4))
+    return np.asarray(K), np.asarray(S)
+
+
+def test_first_move_near_hover_is_the_dlqr_move(crazyflie, dlqr_oracle):
+    K, S = dlqr_oracle
+    settings = NMPCSettings(Q=Q, R=1e-6, tol=1e-10)
+    mpc = NMPC(crazyflie, hover_reference((0, 0, 1)), settings=settings, terminal_cost=S, fallback=None)
+    e = _small_error(1e-4)
+    du = mpc(0.0, _hover_state() + e) - crazyflie.omega_h
+    assert mpc.last_step.success
+    np.testing.assert_allclose(du, -K @ e, rtol=2e-3, atol=1e-6 * np.abs(K @ e).max())
+
+
+def test_default_terminal_cost_is_the_lqr_riccati_and_moves_like_lqr(crazyflie, dlqr_oracle):
+    ref = hover_reference((0, 0, 1))
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(Q=Q, R=1e-6, tol=1e-10), fallback=None)
+    lqr = LQRController(design_lqr(crazyflie, Q=Q, R=1e-6 * np.eye(4), dt=DT), reference=ref)
+    np.testing.assert_allclose(mpc.Q_e, dlqr_oracle[1], rtol=1e-3, atol=1e-9 * np.abs(dlqr_oracle[1]).max())
+    x = _hover_state() + _small_error(1e-4)
+    u_lqr = lqr(0.0, x) - crazyflie.omega_h
+    np.testing.assert_allclose(mpc(0.0, x) - crazyflie.omega_h, u_lqr, rtol=3e-3, atol=1e-6 * np.abs(u_lqr).max())
+
+
+def test_block_derivatives_equal_casadis_own(crazyflie):
+    """The mapped per-interval Jacobian and Hessian equal CasADi's derivatives of the whole NLP."""
+    settings = NMPCSettings(N=5, state_scale=[1, 1, 1, 2, 2, 2, 0.5, 0.5, 0.5, 3, 3, 3], tilt_max_deg=30)
+    ocp = build_shooting_nlp(crazyflie, settings, 10 * Q)
+    ref = ca.nlpsol("ref", "ipopt", ocp.nlp, {"ipopt": {"print_level": 0, "sb": "yes"}, "print_time": False})
+    rng = np.random.default_rng(1)
+    w = 0.2 * rng.standard_normal(ocp.n_w)
+    p = rng.standard_normal(int(ocp.nlp["p"].numel()))
+    lam = rng.standard_normal(ocp.n_g)
+    g0, J0 = ref.get_function("nlp_jac_g")(w, p)
+    g1, J1 = ocp.solver_functions["jac_g"](w, p)
+    np.testing.assert_allclose(np.asarray(g1), np.asarray(g0), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(ca.densify(J1)), np.asarray(ca.densify(J0)), rtol=1e-10, atol=1e-12)
+    H0 = ref.get_function("nlp_hess_l")(w, p, 0.7, lam)
+    H1 = ocp.solver_functions["hess_lag"](w, p, 0.7, lam)
+    np.testing.assert_allclose(np.asarray(ca.densify(H1)), np.asarray(ca.densify(H0)), rtol=1e-10, atol=1e-10)
+    assert ocp.compiled
+
+
+def test_figure_eight_is_tracked(crazyflie):
+    """Task B in closed loop: RMSE 0.0691 m (the figure every tool reaches), no fallbacks, warm."""
+    ref = figure8_reference()
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q))
+    res = run_closed_loop(crazyflie, mpc, _hover_state(), 200 * DT, DT, reference=ref)
+    err = res.X[1:, 0:3] - ref.sample(res.t[1:])[:, 0:3]
+    rmse = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    assert rmse == pytest.approx(0.0691, rel=0.02)
+    assert mpc.n_fallbacks == 0 and res.metrics["fallbacks"] == 0
+    assert all(r.extra["warm"] for r in res.records[1:])
+    assert np.mean([r.iterations for r in res.records[1:]]) < 4
+
+
+def test_warm_and_cold_solves_agree(crazyflie):
+    ref = figure8_reference()
+    warm = NMPC(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q), fallback=None)
+    cold = NMPC(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q, warm_start=False), fallback=None)
+    x = _hover_state()
+    for k in range(4):
+        u_w, u_c = warm(k * DT, x), cold(k * DT, x)
+        np.testing.assert_allclose(u_w, u_c, rtol=1e-5)
+        x = np.asarray(make_step(build_model(crazyflie).f, DT)(x, u_w, crazyflie.as_vector())).ravel()
+    assert warm.last_step.extra["warm"] and not cold.last_step.extra["warm"]
+
+
+def test_forced_failure_falls_back_to_lqr_and_is_counted(crazyflie):
+    ref = figure8_reference()
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q, max_iter=1))
+    res = run_closed_loop(crazyflie, mpc, _hover_state(), 20 * DT, DT, reference=ref)
+    assert len(res.records) == 20 and not res.diverged
+    assert all(r.status == "Maximum_Iterations_Exceeded" and not r.success for r in res.records)
+    assert all(r.fallback == "lqr" and r.iterations == 1 for r in res.records)
+    assert mpc.n_fallbacks == mpc.n_failures == 20 == res.metrics["fallbacks"]
+    assert res.metrics["rmse_m"] < 0.5  # the LQR flew it
+
+
+def test_failure_after_success_replays_the_shifted_plan(crazyflie):
+    ref = point_reference((0.5, 0.0, 1.0))
+    N = 6
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(N=N), fallback=None)
+    x = _hover_state()
+    mpc(0.0, x)
+    plan = mpc.prediction.U
+    # From now on every solve fails (same NLP, IPOPT allowed one iteration).
+    mpc.solver = ca.nlpsol("failing", "ipopt", mpc.ocp.nlp, {"ipopt": {"max_iter": 1, "print_level": 0, "sb": "yes"}})
+    used = []
+    for k in range(1, N + 2):
+        u = mpc(k * DT, x)
+        used.append(mpc.last_step.fallback)
+        if k < N:
+            np.testing.assert_allclose(u, np.clip(plan[k], crazyflie.omega_min, crazyflie.omega_max))
+    assert used == ["shifted-plan"] * (N - 1) + ["hover"] * 2
+    assert mpc.n_fallbacks == N + 1 and mpc.n_solves == N + 2
+    mpc.reset()
+    assert mpc.n_fallbacks == 0 and mpc.prediction is None
+
+
+def test_infeasible_reference_is_a_clear_error(crazyflie):
+    mpc = NMPC(crazyflie, figure8_reference(period=0.8), settings=NMPCSettings(Q_e=10 * Q), fallback=None)
+    with pytest.raises(InfeasibleReferenceError, match=r"needs .* N of thrust at t = .* rotors give"):
+        run_closed_loop(crazyflie, mpc, _hover_state(), 1.0, DT)
+
+
+def test_tilt_limit_holds_in_closed_loop(crazyflie):
+    ref = point_reference((1.0, 1.0, 1.0))
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q, tilt_max_deg=10.0))
+    res = run_closed_loop(crazyflie, mpc, np.zeros(12), 40 * DT, DT, reference=ref)
+    assert mpc.n_fallbacks == 0
+    assert tilt_deg(res.X).max() <= 10.0 + 1e-3
+    free = NMPC(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q))
+    assert tilt_deg(run_closed_loop(crazyflie, free, np.zeros(12), 40 * DT, DT).X).max() > 15.0
+
+
+def test_bad_arguments_are_named(crazyflie):
+    with pytest.raises(ParameterError, match=r"NMPCSettings\.N"):
+        NMPCSettings(N=0)
+    with pytest.raises(ParameterError, match=r"NMPCSettings\.Q"):
+        NMPCSettings(Q=np.ones(5))
+    with pytest.raises(ParameterError, match="tilt_max_deg"):
+        NMPCSettings(tilt_max_deg=95)
+    mpc = NMPC(crazyflie, hover_reference(), settings=NMPCSettings(N=4), fallback=None)
+    with pytest.raises(ParameterError, match="shape"):
+        mpc(0.0, np.zeros(11))
+    with pytest.raises(ParameterError, match="non-finite"):
+        mpc(0.0, np.full(12, np.nan))
