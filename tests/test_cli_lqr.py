@@ -66,7 +66,7 @@ def test_simulate_lqr_point_json_contract(capsys, tmp_path, crazyflie):
 
 
 @pytest.mark.parametrize("reference", ["hover", "point", "step"])
-@pytest.mark.parametrize("controller", ["open-loop", "lqr"])
+@pytest.mark.parametrize("controller", ["open-loop", "lqr", "dlqr"])
 def test_simulate_every_pair(capsys, controller, reference):
     data = run_json(
         capsys, ["simulate", "--controller", controller, "--reference", reference, "--duration", "2", "--json"]

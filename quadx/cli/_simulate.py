@@ -48,10 +48,21 @@ def _lqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> 
     )
 
 
+def _dlqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
+    from quadx.linearize import LQRController, design_lqr
+
+    return LQRController(
+        design_lqr(params, dt=args.dt),
+        reference=reference,
+        max_position_error_m=getattr(args, "max_position_error", None),
+    )
+
+
 #: ``--controller`` name -> factory(params, reference, args) -> Controller.
 CONTROLLERS: dict[str, ControllerFactory] = {
     "open-loop": _open_loop,
     "lqr": _lqr,
+    "dlqr": _dlqr,
 }
 
 
