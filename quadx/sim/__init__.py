@@ -5,7 +5,14 @@ Contract: a controller is any object with ``u = controller(t, x)``, ``reset()`` 
 integrator (RK4 with the parameters folded in, by default) and returns a
 :class:`ClosedLoopResult` with trajectories, per-step :class:`StepRecord` logs and metrics.
 A reference is any callable ``reference(t) -> x_ref`` (12,); hover, point and step set-points are
-here, trajectory references in :mod:`quadx.mpc`.
+here, trajectory references in :mod:`quadx.mpc`. Experiments built on the runner take a factory
+``make_controller(reference) -> Controller``: :func:`step_responses` (one set-point step per axis)
+and :func:`region_of_attraction` (initial tilt x position offset, fraction brought back to hover).
+
+Signature for other controllers (MPC, generated C)::
+
+    result = run_closed_loop(params, controller, x0, duration, dt, reference=ref)
+    result.t, result.X, result.U, result.X_ref, result.records, result.metrics
 
 What it ignores: sensor noise and delay (the controller sees the true state at each sample),
 actuator dynamics (commands are held exactly over each sample).
