@@ -322,3 +322,11 @@ def test_runner_rejects_a_bad_reference_and_copies_records(crazyflie, lqr_design
     res = run_closed_loop(crazyflie, Reusing(crazyflie), np.zeros(12), 0.05, 0.01, reset=False)
     assert [r.iterations for r in res.records] == [0, 1, 2, 3, 4]
     assert res.metrics["mean_iterations"] == 2.0
+
+
+@pytest.mark.parametrize(("method", "tol"), [("cvodes", 1e-6), ("euler", 5e-2)])
+def test_plant_integrators_agree(crazyflie, lqr_design, method, tol):
+    x0 = hover_state(x=0.5, phi=0.1)
+    ref = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 1.0, 0.01, substeps=4)
+    other = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 1.0, 0.01, plant_method=method)
+    assert np.abs(other.X[:, :3] - ref.X[:, :3]).max() < tol
