@@ -174,3 +174,17 @@ def test_bad_arguments_are_named(crazyflie):
         mpc(0.0, np.zeros(11))
     with pytest.raises(ParameterError, match="non-finite"):
         mpc(0.0, np.full(12, np.nan))
+
+
+def test_simulate_command_reports_the_contract_keys(capsys):
+    import json
+
+    from quadx.cli import main
+
+    argv = ["simulate", "--controller", "nmpc", "--reference", "figure8", "--duration", "2", "--dt", "0.05", "--json"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("rmse_m", "final_position_error_m", "max_tilt_deg", "saturation_fraction", "mean_iterations"):
+        assert isinstance(report[key], float)
+    assert set(report["solve_ms"]) == {"median", "p90", "max"} and report["fallbacks"] == 0
+    assert len(report["final_state"]) == 12

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from quadx.cli._common import add_params_arguments, params_from_args, print_json
+from quadx.cli._simulate_mpc import circle_case, figure8_case, helix_case, nmpc_controller
 from quadx.errors import ParameterError
 from quadx.params import QuadParams
 from quadx.sim import (
@@ -63,6 +64,7 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "open-loop": _open_loop,
     "lqr": _lqr,
     "dlqr": _dlqr,
+    "nmpc": nmpc_controller,
 }
 
 
@@ -96,6 +98,9 @@ REFERENCES: dict[str, ReferenceFactory] = {
     "hover": _ref_hover,
     "point": _ref_point,
     "step": _ref_step,
+    "circle": circle_case,
+    "figure8": figure8_case,
+    "helix": helix_case,
 }
 
 
