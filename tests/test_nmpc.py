@@ -188,3 +188,17 @@ def test_simulate_command_reports_the_contract_keys(capsys):
         assert isinstance(report[key], float)
     assert set(report["solve_ms"]) == {"median", "p90", "max"} and report["fallbacks"] == 0
     assert len(report["final_state"]) == 12
+
+
+def test_benchmarks_smoke_run():
+    from quadx.bench import run_benchmarks
+
+    report = run_benchmarks(["nmpc-ipopt", "nmpc-opti-baseline"], quick=True)
+    names = [r["name"] for r in report["results"]]
+    assert names == ["nmpc-ipopt/task-a", "nmpc-ipopt/task-b", "nmpc-opti-baseline/task-b"]
+    for res in report["results"]:
+        for key in ("median_ms", "p90_ms", "max_ms", "mean_iterations", "rmse_m", "fallbacks"):
+            assert key in res
+        assert res["fallbacks"] == 0
+    b, opti = report["results"][1], report["results"][2]
+    assert b["rmse_m"] == pytest.approx(opti["rmse_m"], rel=1e-4)  # the same problem, solved twice
