@@ -12,7 +12,7 @@ $(BIN)/quadx: pyproject.toml
 	touch $@
 
 demo: $(BIN)/quadx
-	$(BIN)/quadx info --preset crazyflie
+	$(BIN)/quadx demo
 
 test: $(BIN)/quadx
 	$(BIN)/ruff check .

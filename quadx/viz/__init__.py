@@ -5,6 +5,7 @@ Contract: each function takes result objects from :mod:`quadx.sim`, :mod:`quadx.
 and units; :func:`save_figure` writes it.
 """
 
+from quadx.viz._animation import animate_flight
 from quadx.viz._closed_loop import (
     new_figure,
     pole_map_figure,
@@ -13,12 +14,16 @@ from quadx.viz._closed_loop import (
     step_response_figure,
     trajectory_figure,
 )
+from quadx.viz._tracking import path3d_figure, solve_time_figure
 
 __all__ = [
+    "animate_flight",
     "new_figure",
+    "path3d_figure",
     "pole_map_figure",
     "roa_figure",
     "save_figure",
+    "solve_time_figure",
     "step_response_figure",
     "trajectory_figure",
 ]

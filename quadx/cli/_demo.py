@@ -1,0 +1,81 @@
+"""``quadx demo``: the main job on the Crazyflie, figures and summary in ./quadx-demo/."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from quadx.cli._common import add_params_arguments, params_from_args, print_json, to_jsonable
+
+
+def add_parser(sub) -> None:
+    """Register ``quadx demo``."""
+    p = sub.add_parser(
+        "demo",
+        help="hover LQR and figure-eight NMPC, figures and summary.json in ./quadx-demo/",
+        description="The main job: the Crazyflie flies back to hover under LQR from a disturbed start and "
+        "tracks a figure-eight under the IPOPT NMPC; writes a 3D path, state and rotor-speed plots, a "
+        "solve-time histogram, an animation (GIF) and summary.json.",
+        epilog="example: quadx demo --out quadx-demo",
+    )
+    add_params_arguments(p)
+    p.add_argument("--out", default="quadx-demo", metavar="DIR", help="output folder (default ./quadx-demo)")
+    p.add_argument("--no-animation", action="store_true", help="skip the GIF (the slowest output)")
+    p.add_argument("--json", action="store_true", help="print summary.json's object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``quadx demo``."""
+    from quadx.demo import run_demo
+    from quadx.viz import animate_flight, path3d_figure, save_figure, solve_time_figure, trajectory_figure
+
+    params = params_from_args(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print("quadx demo: flying the hover LQR and the figure-eight NMPC ...", file=sys.stderr)
+    demo = run_demo(params, progress=True)
+    runs = demo.runs
+    files = {
+        "path_3d": save_figure(
+            path3d_figure({"nmpc": runs["nmpc-figure8"]}, title="figure-eight, NMPC (IPOPT)"), out / "path_3d.png"
+        ),
+        "nmpc_states": save_figure(
+            trajectory_figure(runs["nmpc-figure8"], title="NMPC on the figure-eight"), out / "nmpc_states.png"
+        ),
+        "lqr_states": save_figure(
+            trajectory_figure(runs["lqr-hover"], title="LQR back to hover"), out / "lqr_states.png"
+        ),
+        "solve_times": save_figure(
+            solve_time_figure({"nmpc-ipopt": runs["nmpc-figure8"], "lqr": runs["lqr-hover"]}), out / "solve_times.png"
+        ),
+    }
+    if not args.no_animation:
+        print("quadx demo: writing the animation ...", file=sys.stderr)
+        files["animation"] = animate_flight(runs["nmpc-figure8"], out / "figure8.gif", title="NMPC figure-eight")
+    summary = demo.summary()
+    summary["files"] = {k: str(v) for k, v in files.items()}
+    (out / "summary.json").write_text(json.dumps(to_jsonable(summary), indent=2) + "\n")
+    if args.json:
+        print_json(summary)
+    else:
+        rows = [("run", "RMSE [m]", "final err [m]", "max tilt [deg]", "solve median [ms]", "fallbacks")]
+        for name, r in summary["runs"].items():
+            med = (r["solve_ms"] or {}).get("median")
+            rows.append(
+                (
+                    name,
+                    f"{r['rmse_m']:.4f}",
+                    f"{r['final_position_error_m']:.2e}",
+                    f"{r['max_tilt_deg']:.1f}",
+                    "-" if med is None else f"{med:.3f}",
+                    str(r["fallbacks"]),
+                )
+            )
+        widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
+        for row in rows:
+            print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
+        print(f"wrote {len(files) + 1} files to {out}/", file=sys.stderr)
+    return 0
