@@ -7,8 +7,7 @@ import json
 import sys
 from typing import Any
 
-import numpy as np
-
+from quadx._json import to_jsonable
 from quadx.params import QuadParams, list_presets
 
 __all__ = ["add_params_arguments", "params_from_args", "print_json", "to_jsonable"]
@@ -28,22 +27,6 @@ def params_from_args(args: argparse.Namespace) -> QuadParams:
     if getattr(args, "params", None):
         return QuadParams.from_toml(args.params)
     return QuadParams.preset(getattr(args, "preset", None) or "crazyflie")
-
-
-def to_jsonable(obj: Any) -> Any:
-    """numpy arrays and scalars to lists and floats, recursively; non-finite floats to None."""
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return to_jsonable(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        v = float(obj)
-        return v if np.isfinite(v) else None
-    return obj
 
 
 def print_json(obj: Any) -> None:

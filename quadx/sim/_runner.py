@@ -116,7 +116,7 @@ class ClosedLoopResult:
         """Write the run to a ``.npz`` file (arrays, per-step solve times and the metrics as JSON)."""
         import json
 
-        from quadx.cli._common import to_jsonable
+        from quadx._json import to_jsonable
 
         path = Path(path)
         np.savez(
