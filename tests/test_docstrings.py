@@ -11,7 +11,19 @@ import inspect
 
 import pytest
 
-MODULES = ["quadx", "quadx.model", "quadx.codegen", "quadx.sim", "quadx.bench", "quadx.errors", "quadx.names"]
+MODULES = [
+    "quadx",
+    "quadx.model",
+    "quadx.codegen",
+    "quadx.linearize",
+    "quadx.mpc",
+    "quadx.sim",
+    "quadx.viz",
+    "quadx.bench",
+    "quadx.demo",
+    "quadx.errors",
+    "quadx.names",
+]
 
 
 def _public(module_name):
