@@ -209,6 +209,7 @@ class NMPC:
         self.solver = ca.nlpsol("nmpc", "ipopt", nlp, {**base, "ipopt": ipopt_options(settings, warm=True)})
         self._lbw, self._ubw = ca.DM(self.ocp.lbw), ca.DM(self.ocp.ubw)
         self._zero_g = ca.DM.zeros(self.ocp.n_g, 1)
+        self._zero_w = ca.DM.zeros(self.ocp.n_w, 1)
         self._offsets = settings.dt * np.arange(settings.N + 1)
         self._u_lo, self._u_hi = params.omega_min, params.omega_max
         self.reset()
@@ -220,7 +221,8 @@ class NMPC:
         self._plan_age = 0  # steps since it was computed
         self._warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # where the next solve starts
         self._warm_age = 0
-        self._prediction: NMPCPrediction | None = None
+        self._prediction: tuple[np.ndarray, np.ndarray, np.ndarray] | NMPCPrediction | None = None
+        self._checked_until = -np.inf  # the reference is known to be feasible up to this time, s
         self.n_solves = self.n_failures = self.n_fallbacks = 0
         self.last_step = StepRecord()
         if self.fallback is not None and not isinstance(self.fallback, str):
@@ -248,7 +250,10 @@ class NMPC:
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
         if self.settings.check_reference:
-            check_reference(self.reference, self.params, times)
+            new = times[times > self._checked_until]  # a sliding horizon: check each time once
+            if new.size:
+                check_reference(self.reference, self.params, new)
+                self._checked_until = float(new[-1])
         p = np.concatenate([x, X_ref.ravel()])
 
         warm = self._warm is not None and self.settings.warm_start
@@ -256,14 +261,15 @@ class NMPC:
             w0, lam_x0, lam_g0 = self._shifted(x)
             solver = self.solver
         else:
-            w0, lam_x0, lam_g0 = self._cold_guess(x), 0.0, 0.0
+            w0, lam_x0, lam_g0 = self._cold_guess(x), self._zero_w, self._zero_g
             solver = self._cold
         t_solve = time.perf_counter()
         try:
-            sol = solver(
-                x0=w0, p=p, lbx=self._lbw, ubx=self._ubw, lbg=self._zero_g, ubg=self._zero_g,
-                lam_x0=lam_x0, lam_g0=lam_g0,
-            )  # fmt: skip
+            # Positional call with DMs (nlpsol_in order: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0):
+            # 0.1-0.2 ms cheaper than keyword arguments with numpy arrays.
+            res = solver.call([ca.DM(w0), ca.DM(p), self._lbw, self._ubw, self._zero_g, self._zero_g,
+                               ca.DM(lam_x0), ca.DM(lam_g0)])  # fmt: skip
+            sol = {"x": res[0], "lam_x": res[3], "lam_g": res[4]}
             stats = solver.stats()
             status, success, iterations = str(stats["return_status"]), bool(stats["success"]), stats["iter_count"]
         except RuntimeError as exc:  # an evaluation error inside IPOPT
@@ -276,7 +282,7 @@ class NMPC:
         if success and iterate is not None:
             self._plan = self._warm = iterate
             self._plan_age = self._warm_age = 0
-            self._prediction = self._make_prediction(iterate[0], times, X_ref)
+            self._prediction = (iterate[0], times, X_ref)  # made into an NMPCPrediction on demand
             u = self._input(iterate[0], 0)
         else:
             success = False
@@ -310,6 +316,8 @@ class NMPC:
     @property
     def prediction(self) -> NMPCPrediction | None:
         """The plan of the last successful solve (``None`` before the first)."""
+        if isinstance(self._prediction, tuple):
+            self._prediction = self._make_prediction(*self._prediction)
         return self._prediction
 
     # ------------------------------------------------------------------ internals
