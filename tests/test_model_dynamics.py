@@ -152,3 +152,32 @@ def test_build_model_is_built_once(crazyflie):
     assert build_model(crazyflie) is build_model(crazyflie)
     with pytest.raises(TypeError, match="QuadParams"):
         build_model({"m": 1.0})
+
+
+def test_f_is_f_wrench_after_the_mixer(model, crazyflie):
+    rng = np.random.default_rng(6)
+    for _ in range(10):
+        x0 = rng.normal(scale=0.4, size=12)
+        u0 = rng.uniform(0, crazyflie.omega_max, size=4)
+        via = model.f_wrench(x0, model.mixer(u0, model.p), model.p)
+        np.testing.assert_array_equal(np.array(via), np.array(model.f(x0, u0, model.p)))
+
+
+def test_dependency_structure_matches_the_equations(model):
+    from quadx.model import dependency_structure
+    from quadx.names import WRENCH_NAMES
+
+    s = dependency_structure(model)
+    i, w = STATE_INDEX, {n: k for k, n in enumerate(WRENCH_NAMES)}
+    assert s.wrench_from_u.all()  # every rotor feeds thrust and all three moments
+    # ddz = F_T/m c(phi)c(theta) - g: thrust, roll and pitch; not yaw (EQ 5.1.2)
+    assert s.xdot_from_wrench[i["dz"], w["F_T"]] and not s.xdot_from_wrench[i["dz"], 1:].any()
+    assert s.xdot_from_x[i["dz"], [i["phi"], i["theta"]]].all() and not s.xdot_from_x[i["dz"], i["psi"]]
+    # dp = ((I_y - I_z) q r + M_x)/I_x (EQ 5.2.2)
+    assert s.xdot_from_wrench[i["p"]].tolist() == [False, True, False, False]
+    assert s.xdot_from_x[i["p"]].nonzero()[0].tolist() == [i["q"], i["r"]]
+    # dtheta = c(phi) q - s(phi) r (EQ 3.0.5): no dependence on theta itself
+    assert s.xdot_from_x[i["theta"]].nonzero()[0].tolist() == [i["phi"], i["q"], i["r"]]
+    # positions integrate velocities only
+    for k in range(3):
+        assert s.xdot_from_x[k].nonzero()[0].tolist() == [k + 3]

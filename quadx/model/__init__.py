@@ -28,10 +28,12 @@ from quadx.model._frames import (
 from quadx.model._integrators import METHODS, Method, cvodes_step, euler_step, make_step, rk4_step, rollout
 from quadx.model._rotors import hover_speed, lever_arms, mixer_matrix, rotor_drag_torque, rotor_thrust, yaw_signs
 from quadx.model._simulate import THETA_LIMIT, check_inputs, check_state, rollout_function, simulate
+from quadx.model._structure import DependencyStructure, dependency_structure
 
 __all__ = [
     "METHODS",
     "THETA_LIMIT",
+    "DependencyStructure",
     "Method",
     "QuadModel",
     "angular_acceleration",
@@ -40,6 +42,7 @@ __all__ = [
     "check_inputs",
     "check_state",
     "cvodes_step",
+    "dependency_structure",
     "euler_rates_from_body_rates",
     "euler_step",
     "fold_params",

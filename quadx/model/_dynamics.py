@@ -19,6 +19,7 @@ from quadx.names import (
     INPUT_NAMES,
     PARAM_INDEX,
     STATE_NAMES,
+    WRENCH_NAMES,
 )
 from quadx.params import QuadParams
 
@@ -76,6 +77,10 @@ class QuadModel:
         ``f(x, u, p) -> xdot``: the continuous dynamics with symbolic parameters.
     f_fixed : casadi.Function
         ``f_fixed(x, u) -> xdot``: the same with :attr:`params` folded in as constants.
+    f_wrench : casadi.Function
+        ``f_wrench(x, wrench, p) -> xdot``: the Newton-Euler part alone, with the virtual inputs
+        [F_T, M_x, M_y, M_z] (N, N m) in place of rotor speeds; ``f(x, u, p) = f_wrench(x,
+        mixer(u, p), p)``.
     outputs : casadi.Function
         ``outputs(x, u, p) -> (v_body, wrench)``: body velocity [u, v, w] (m/s) and
         [F_T, M_x, M_y, M_z] (N, N m).
@@ -90,6 +95,7 @@ class QuadModel:
     p: np.ndarray
     f: ca.Function
     f_fixed: ca.Function
+    f_wrench: ca.Function
     outputs: ca.Function
     mixer: ca.Function
     allocation: ca.Function
@@ -100,18 +106,23 @@ class QuadModel:
         return self.params.spin
 
 
-def _xdot(x, u, p, spin):
-    """The right-hand side of the seed's 12-state model, EQ 3.0.5, 4.2.6, 5.1.2, 5.2.2."""
+def _xdot_from_wrench(x, wrench, p):
+    """Newton-Euler right-hand side for a given wrench [F_T, M_x, M_y, M_z] (EQ 3.0.5, 5.1.2, 5.2.2)."""
     pm = {name: p[i] for name, i in PARAM_INDEX.items()}
     vel = x[3:6]
     phi, theta, psi = x[6], x[7], x[8]
     omega_body = x[9:12]
-    wrench = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin) @ (u**2)
     R = rotation_zyx(phi, theta, psi)
     acc = translational_acceleration(R, wrench[0], pm["m"], pm["g"])
     dangles = euler_rates_from_body_rates(phi, theta) @ omega_body
     domega = angular_acceleration(omega_body, wrench[1:4], pm["I_x"], pm["I_y"], pm["I_z"])
-    return ca.vertcat(vel, acc, dangles, domega), wrench, R
+    return ca.vertcat(vel, acc, dangles, domega), R
+
+
+def _wrench(u, p, spin):
+    """[F_T, M_x, M_y, M_z] from rotor speeds through the mixer (EQ 4.2.6)."""
+    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
+    return mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin) @ (u**2)
 
 
 def fold_params(fun: ca.Function, p_value, *, name: str | None = None) -> ca.Function:
@@ -134,21 +145,24 @@ def fold_params(fun: ca.Function, p_value, *, name: str | None = None) -> ca.Fun
 
 
 @lru_cache(maxsize=64)
-def _build_symbolic(spin: tuple[int, ...]) -> tuple[ca.Function, ca.Function, ca.Function, ca.Function]:
+def _build_symbolic(spin: tuple[int, ...]) -> tuple[ca.Function, ...]:
     x, u, p = symbols()
-    xdot, wrench, R = _xdot(x, u, p, spin)
+    w = ca.vertcat(*[ca.SX.sym(n) for n in WRENCH_NAMES])
+    xdot_w, _ = _xdot_from_wrench(x, w, p)
+    f_wrench = ca.Function("f_wrench", [x, w, p], [xdot_w], ["x", "wrench", "p"], ["xdot"])
+    wrench = _wrench(u, p, spin)
+    xdot, R = _xdot_from_wrench(x, wrench, p)
     f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
     v_body = R.T @ x[3:6]
     outputs = ca.Function("outputs", [x, u, p], [v_body, wrench], ["x", "u", "p"], ["v_body", "wrench"])
     mixer = ca.Function("mixer", [u, p], [wrench], ["omega", "p"], ["wrench"])
-    w = ca.SX.sym("wrench", 4)
     pm = {name: p[i] for name, i in PARAM_INDEX.items()}
     M = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin)
     omega_sq = ca.solve(M, w)
     allocation = ca.Function(
         "allocation", [w, p], [ca.sqrt(ca.fmax(omega_sq, 0)), omega_sq], ["wrench", "p"], ["omega", "omega_sq"]
     )
-    return f, outputs, mixer, allocation
+    return f, f_wrench, outputs, mixer, allocation
 
 
 def build_model(params: QuadParams | None = None) -> QuadModel:
@@ -183,7 +197,7 @@ def build_model(params: QuadParams | None = None) -> QuadModel:
 
 @lru_cache(maxsize=64)
 def _build_model(params: QuadParams) -> QuadModel:
-    f, outputs, mixer, allocation = _build_symbolic(tuple(params.spin))
+    f, f_wrench, outputs, mixer, allocation = _build_symbolic(tuple(params.spin))
     p = params.as_vector()
     p.setflags(write=False)
     return QuadModel(
@@ -191,6 +205,7 @@ def _build_model(params: QuadParams) -> QuadModel:
         p=p,
         f=f,
         f_fixed=fold_params(f, p, name="f_fixed"),
+        f_wrench=f_wrench,
         outputs=outputs,
         mixer=mixer,
         allocation=allocation,

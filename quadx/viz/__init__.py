@@ -14,10 +14,12 @@ from quadx.viz._closed_loop import (
     step_response_figure,
     trajectory_figure,
 )
+from quadx.viz._structure import dependency_figure
 from quadx.viz._tracking import path3d_figure, solve_time_figure
 
 __all__ = [
     "animate_flight",
+    "dependency_figure",
     "new_figure",
     "path3d_figure",
     "pole_map_figure",
