@@ -56,3 +56,13 @@ def test_bench_quick_json(capsys):
 
 def test_bench_unknown_name(capsys):
     assert main(["bench", "--only", "nope/none"]) == 2
+
+
+def test_every_subcommand_help_shows_an_example(capsys):
+    from quadx.cli import SUBCOMMANDS, build_parser
+
+    parser = build_parser()
+    sub = next(a for a in parser._actions if a.dest == "command")
+    for name in SUBCOMMANDS:
+        text = sub.choices[name].format_help()
+        assert "example: quadx " + name in text, name
