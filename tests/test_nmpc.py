@@ -202,3 +202,20 @@ def test_benchmarks_smoke_run():
         assert res["fallbacks"] == 0
     b, opti = report["results"][1], report["results"][2]
     assert b["rmse_m"] == pytest.approx(opti["rmse_m"], rel=1e-4)  # the same problem, solved twice
+
+
+def test_yaw_reference_is_taken_the_short_way(crazyflie):
+    x = _hover_state()
+    x[8] = 3.0  # rad
+    ref = hover_reference((0, 0, 1), psi=3.0 - 2 * np.pi)  # the same heading, one turn away
+    mpc = NMPC(crazyflie, ref, settings=NMPCSettings(N=10, Q_e=10 * Q), fallback=None)
+    np.testing.assert_allclose(mpc(0.0, x), crazyflie.omega_h, rtol=1e-6)
+
+
+def test_other_vehicle_substeps_and_state_scaling(hummingbird):
+    ref = figure8_reference(amplitude_x=0.5, amplitude_y=0.25, period=8.0)
+    scale = [1, 1, 1, 1, 1, 1, 0.2, 0.2, 0.5, 1, 1, 1]
+    settings = NMPCSettings(N=15, substeps=2, state_scale=scale, compiled=False)  # the virtual-machine path
+    mpc = NMPC(hummingbird, ref, settings=settings)
+    res = run_closed_loop(hummingbird, mpc, _hover_state(), 4.0, DT, reference=ref)
+    assert mpc.n_fallbacks == 0 and res.metrics["rmse_m"] < 0.1

@@ -41,6 +41,8 @@ _RESUMABLE = frozenset({"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceede
 
 log = logging.getLogger(__name__)
 
+_IPSI = STATE_INDEX["psi"]
+
 #: IPOPT options of every solve, chosen for speed on this small, well-scaled problem.
 #: MUMPS's own scaling and permutation are off (the NLP is scaled by construction, and they cost
 #: 0.3-0.5 ms per solve at this size); one iterative-refinement step is not forced; no banner.
@@ -244,11 +246,15 @@ class NMPC:
         t = float(t)
         x = check_state(x, name="x")
         if self.reference is None:
-            self.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
+            self.reference = hover_reference(x[0:3], x[_IPSI])
         if self.fallback == "lqr":
             self.fallback = _default_fallback(self.params, self.reference)
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
+        # Yaw is an angle: move the reference by whole turns to within half a turn of the state.
+        turns = np.round((x[_IPSI] - X_ref[0, _IPSI]) / (2 * np.pi))
+        if turns:
+            X_ref[:, _IPSI] += 2 * np.pi * turns
         if self.settings.check_reference:
             new = times[times > self._checked_until]  # a sliding horizon: check each time once
             if new.size:
