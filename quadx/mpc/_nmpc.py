@@ -43,13 +43,15 @@ log = logging.getLogger(__name__)
 
 _IPSI = STATE_INDEX["psi"]
 
-#: IPOPT options of every solve, chosen for speed on this small, well-scaled problem.
-#: MUMPS's own scaling and permutation are off (the NLP is scaled by construction, and they cost
-#: 0.3-0.5 ms per solve at this size); one iterative-refinement step is not forced; no banner.
+#: IPOPT options of every solve, chosen for speed on this small problem that is scaled by
+#: construction: no gradient-based NLP scaling (saves a Jacobian evaluation per solve), MUMPS's
+#: own scaling and permutation off (0.3-0.5 ms per solve at this size), no forced
+#: iterative-refinement step, no output and no banner.
 _BASE_IPOPT: dict[str, Any] = {
     "print_level": 0,
     "sb": "yes",
     "linear_solver": "mumps",
+    "nlp_scaling_method": "none",
     "mumps_permuting_scaling": 0,
     "mumps_scaling": 0,
     "min_refinement_steps": 0,
