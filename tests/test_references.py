@@ -8,6 +8,7 @@ import pytest
 from quadx.errors import ParameterError
 from quadx.mpc import (
     InfeasibleReferenceError,
+    InterpolatedReference,
     check_reference,
     circle_reference,
     figure8_reference,
@@ -103,3 +104,12 @@ def test_bad_arguments_are_named():
         figure8_reference(period=0.0)
     with pytest.raises(ParameterError, match="center"):
         helix_reference(center=(0.0, 1.0))
+
+
+def test_interpolated_reference_built_directly_checks_and_differentiates():
+    t = np.linspace(0.0, 2.0, 201)
+    X = figure8_reference().sample(t)
+    ref = InterpolatedReference(t, X)
+    np.testing.assert_allclose(ref.acceleration([1.0]), figure8_reference().acceleration([1.0]), atol=2e-3)
+    with pytest.raises(ParameterError, match="x_ref"):
+        InterpolatedReference(t, X[:, :6])

@@ -167,7 +167,18 @@ class InterpolatedReference:
 
     t: np.ndarray
     x_ref: np.ndarray
-    _acc: np.ndarray = field(repr=False, compare=False, default=None)
+    _acc: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t, dtype=float)
+        x = np.asarray(self.x_ref, dtype=float)
+        if t.ndim != 1 or t.size < 2 or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
+            raise ParameterError("t must be a strictly increasing, finite 1-D array of at least 2 times in s")
+        if x.shape != (t.size, NX) or not np.isfinite(x).all():
+            raise ParameterError(f"x_ref must be finite with shape ({t.size}, {NX}), got {x.shape}")
+        object.__setattr__(self, "t", t)
+        object.__setattr__(self, "x_ref", x)
+        object.__setattr__(self, "_acc", np.gradient(x[:, 3:6], t, axis=0))
 
     def sample(self, times) -> np.ndarray:
         """The interpolated states at ``times`` (s), shape (n, 12)."""
@@ -294,19 +305,16 @@ def reference_from_arrays(t, x_ref) -> InterpolatedReference:
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x_ref, dtype=float)
-    if t.ndim != 1 or t.size < 2 or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
-        raise ParameterError("t must be a strictly increasing, finite 1-D array of at least 2 times in s")
-    if x.ndim != 2 or x.shape[0] != t.size or x.shape[1] not in (3, NX):
-        raise ParameterError(f"x_ref must have shape ({t.size}, {NX}) or ({t.size}, 3), got {x.shape}")
-    if not np.isfinite(x).all():
-        raise ParameterError("x_ref must be finite")
-    if x.shape[1] == 3:
+    if x.ndim == 2 and x.shape[1] == 3 and t.ndim == 1 and x.shape[0] == t.size and t.size >= 2:
+        if not np.isfinite(x).all() or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
+            raise ParameterError("t must be strictly increasing and finite, x_ref finite")
         full = np.zeros((t.size, NX))
         full[:, 0:3] = x
         full[:, 3:6] = np.gradient(x, t, axis=0)
         x = full
-    acc = np.gradient(x[:, 3:6], t, axis=0)
-    return InterpolatedReference(t=t, x_ref=x, _acc=acc)
+    elif x.ndim != 2 or x.shape[1] != NX:
+        raise ParameterError(f"x_ref must have shape (n, {NX}) or (n, 3) for n times, got {x.shape}")
+    return InterpolatedReference(t=t, x_ref=x)
 
 
 def sample_reference(reference: Callable[[float], np.ndarray], times) -> np.ndarray:
