@@ -249,7 +249,7 @@ class NMPC:
         x = check_state(x, name="x")
         if self.reference is None:
             self.reference = hover_reference(x[0:3], x[_IPSI])
-        if self.fallback == "lqr":
+        if isinstance(self.fallback, str):  # "lqr", made once the reference is known
             self.fallback = _default_fallback(self.params, self.reference)
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
