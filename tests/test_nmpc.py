@@ -219,3 +219,11 @@ def test_other_vehicle_substeps_and_state_scaling(hummingbird):
     mpc = NMPC(hummingbird, ref, settings=settings)
     res = run_closed_loop(hummingbird, mpc, _hover_state(), 4.0, DT, reference=ref)
     assert mpc.n_fallbacks == 0 and res.metrics["rmse_m"] < 0.1
+
+
+def test_wall_time_limit_is_a_counted_failure(crazyflie):
+    mpc = NMPC(crazyflie, figure8_reference(), settings=NMPCSettings(Q_e=10 * Q, max_wall_time_s=1e-7), fallback=None)
+    u = mpc(0.0, _hover_state())
+    assert mpc.last_step.status == "Maximum_WallTime_Exceeded" and mpc.last_step.fallback == "hover"
+    np.testing.assert_allclose(u, crazyflie.omega_h)
+    assert mpc.n_failures == mpc.n_fallbacks == 1
