@@ -1,10 +1,47 @@
-"""C code generation: compile CasADi Functions with the system compiler, cached on disk.
+"""C code generation: the model, its integrators, the controllers, an NMPC that runs without Python.
 
 Contract: :func:`compile_function` returns a ``casadi.external`` Function computing exactly what
 the symbolic one computes; the cache never reuses a library built from other source, flags,
 compiler or CasADi version, and rebuilds an entry that is corrupt.
+
+The export is three separate steps: :func:`generate` writes C into a required output directory
+(the model's Functions, the LQR law, an NMPC step, typed wrappers with a readable ``quadx.h``, an
+example closed loop and a Makefile); :func:`build` compiles it with the system compiler;
+:func:`verify` compares every generated function, both controllers and the C closed loop with
+their Python twins. The NMPC step is SQP (CasADi ``sqpmethod``) with the ``qrqp`` QP solver,
+generated as self-contained C (see :mod:`quadx.codegen._nmpc_c` for why).
+
+What it ignores: the C code is double precision only; the LQR export covers rotor-speed designs
+(not the wrench form); the linear MPC (OSQP code generation) is not exported yet.
 """
 
 from quadx.codegen._build import DEFAULT_FLAGS, cache_dir, compile_function, find_compiler, generate_source
+from quadx.codegen._compile import BUILD_FLAGS, BuildResult, build
+from quadx.codegen._export import PARTS, Export, generate
+from quadx.codegen._functions import ExportedFunction, model_functions
+from quadx.codegen._lqr_c import lqr_function
+from quadx.codegen._nmpc_c import CodegenNMPC, NMPCStep, build_nmpc_step, task_b_settings
+from quadx.codegen._verify import Verification, verify
 
-__all__ = ["DEFAULT_FLAGS", "cache_dir", "compile_function", "find_compiler", "generate_source"]
+__all__ = [
+    "BUILD_FLAGS",
+    "DEFAULT_FLAGS",
+    "PARTS",
+    "BuildResult",
+    "CodegenNMPC",
+    "Export",
+    "ExportedFunction",
+    "NMPCStep",
+    "Verification",
+    "build",
+    "build_nmpc_step",
+    "cache_dir",
+    "compile_function",
+    "find_compiler",
+    "generate",
+    "generate_source",
+    "lqr_function",
+    "model_functions",
+    "task_b_settings",
+    "verify",
+]

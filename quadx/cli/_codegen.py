@@ -1,0 +1,80 @@
+"""``quadx codegen``: write (and optionally build and verify) the C export."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from quadx.cli._common import add_params_arguments, params_from_args, print_json
+from quadx.codegen import PARTS, build, generate, verify
+
+
+def add_parser(sub) -> None:
+    """Register ``quadx codegen``."""
+    p = sub.add_parser(
+        "codegen",
+        help="export the model, the LQR law and an NMPC step as C",
+        description="Write C for the model's Functions, the LQR law and an NMPC step (SQP with qrqp, "
+        "no Python or solver library needed), with a readable quadx.h, an example closed loop (main.c) "
+        "and a Makefile. --compile builds it, --verify compares it with Python.",
+        epilog="example: quadx codegen --out build/c --compile --verify --json",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (required)")
+    add_params_arguments(p)
+    p.add_argument("--what", nargs="+", choices=PARTS, default=None, help="parts to write (default all)")
+    p.add_argument("--dt", type=float, default=0.05, metavar="DT", help="integrator step and sample time, s")
+    p.add_argument("--compile", action="store_true", help="build with the system C compiler")
+    p.add_argument("--verify", action="store_true", help="compare with Python (implies --compile)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run ``quadx codegen``."""
+    params = params_from_args(args)
+    label = args.params or args.preset or "crazyflie"
+    exp = generate(args.out, params, what=args.what, dt=args.dt, label=label)
+    report: dict = {
+        "out_dir": str(exp.out_dir),
+        "parts": list(exp.parts),
+        "files": [str(f) for f in exp.files],
+        "compiled": False,
+        "verified": None,
+        "max_rel_error_functions": None,
+        "max_abs_error_controllers": None,
+        "closed_loop_max_position_diff_m": None,
+        "nmpc_solver": "sqpmethod + qrqp (CasADi-generated, self-contained)" if exp.nmpc is not None else None,
+    }
+    code = 0
+    if args.compile or args.verify:
+        built = build(exp)
+        report.update(
+            compiled=True,
+            compile_s=built.compile_s,
+            flags=list(built.flags),
+            warnings_project=built.project_warnings,
+            warnings=built.warnings,
+            executables={k: str(v) for k, v in built.executables.items()},
+            libraries={k: str(v) for k, v in built.libraries.items()},
+        )
+        if args.verify:
+            ver = verify(exp, built)
+            report.update(ver.to_dict())
+            code = 0 if ver.verified else 1
+    if args.json:
+        print_json(report)
+        return code
+    out = sys.stdout
+    print(f"wrote {len(exp.files)} files to {exp.out_dir} ({', '.join(exp.parts)})", file=out)
+    if report["compiled"]:
+        print(
+            f"compiled in {report['compile_s']:.1f} s, {report['warnings_project']} warnings in quadx's files", file=out
+        )
+    if args.verify:
+        print(f"model functions, largest relative error   {report['max_rel_error_functions']:.3g}", file=out)
+        for name, err in report["controller_errors"].items():
+            print(f"controller {name:5s} largest |u_C - u_py|    {err:.3g} rad/s", file=out)
+        for name, cl in report["closed_loop"].items():
+            print(f"closed loop {name:5s} max position diff     {cl['max_position_diff_m']:.3g} m", file=out)
+        print("verified" if report["verified"] else "NOT verified: a difference exceeds its bar", file=out)
+    return code

@@ -1,0 +1,151 @@
+"""Build a C export with the system compiler: objects, shared libraries, the example programs.
+
+The same commands as the export's ``Makefile`` (objects in ``build/``, CasADi's files with
+``-Wno-unused-parameter``, quadx's own files with plain ``-Wall -Wextra``), run as argument lists,
+two at a time. Every build starts from an empty ``build/`` folder, so no stale object or library
+is ever linked or loaded. Warnings are collected per file: the files quadx writes must have none.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from quadx.codegen._build import find_compiler
+from quadx.codegen._export import Export
+from quadx.errors import CompileError
+
+__all__ = ["BUILD_FLAGS", "WARNINGS", "BuildResult", "build"]
+
+log = logging.getLogger(__name__)
+
+#: Optimisation flags of the Makefile's ``CFLAGS``: no FMA contraction (bit-for-bit with CasADi's
+#: own evaluation), no errno from libm (sin/cos pairs fuse).
+BUILD_FLAGS: tuple[str, ...] = ("-O2", "-ffp-contract=off", "-fno-math-errno")
+#: Warnings for the files quadx writes.
+WARNINGS: tuple[str, ...] = ("-Wall", "-Wextra")
+#: Warnings for CasADi's generated files (their entry points share one signature).
+GEN_WARNINGS: tuple[str, ...] = (*WARNINGS, "-Wno-unused-parameter")
+
+
+@dataclass
+class BuildResult:
+    """What :func:`build` produced.
+
+    Attributes
+    ----------
+    libraries : dict
+        Part name -> shared library of that part's CasADi-generated code (for ``casadi.external``);
+        ``"all"``: the typed wrappers of ``quadx.c`` with every part (for ``ctypes``).
+    executables : dict
+        ``"demo"`` and ``"bench"`` -> program path (when the example part was exported).
+    warnings : dict
+        Source file name -> compiler warning lines.
+    project_warnings : int
+        Warnings in the files quadx wrote (``quadx.c``, ``main.c``, ``bench.c``): should be 0.
+    flags : tuple of str
+        Optimisation flags used.
+    compile_s : float
+        Wall time of the build, s.
+    commands : list of list of str
+        Every compiler command run.
+    """
+
+    libraries: dict[str, Path] = field(default_factory=dict)
+    executables: dict[str, Path] = field(default_factory=dict)
+    warnings: dict[str, list[str]] = field(default_factory=dict)
+    project_warnings: int = 0
+    flags: tuple[str, ...] = BUILD_FLAGS
+    compile_s: float = 0.0
+    commands: list[list[str]] = field(default_factory=list)
+
+
+def _run_all(cmds: list[tuple[str, list[str]]], jobs: int) -> dict[str, str]:
+    """Run (label, argv) commands, ``jobs`` at a time; label -> stderr. Raise on the first failure."""
+    out: dict[str, str] = {}
+    pending = list(cmds)
+    running: list[tuple[str, list[str], subprocess.Popen]] = []
+    while pending or running:
+        while pending and len(running) < jobs:
+            label, argv = pending.pop(0)
+            log.info("compiling: %s", " ".join(argv))
+            proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            running.append((label, argv, proc))
+        label, argv, proc = running.pop(0)
+        _, err = proc.communicate()
+        if proc.returncode != 0:
+            for _, _, other in running:
+                other.kill()
+            raise CompileError(f"{' '.join(argv)} failed:\n{err[-4000:]}")
+        out[label] = err
+    return out
+
+
+def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None = None) -> BuildResult:
+    """Compile ``exp`` with the system C compiler (fresh ``build/`` folder every time).
+
+    Parameters
+    ----------
+    exp : Export
+        The output of :func:`quadx.codegen.generate`.
+    flags : tuple of str
+        Optimisation flags (default :data:`BUILD_FLAGS`, the Makefile's ``CFLAGS``).
+    jobs : int, optional
+        Compilers run at once; default the number of processors, at most 4.
+
+    Returns
+    -------
+    BuildResult
+
+    Raises
+    ------
+    CompileError
+        No C compiler, or a compiler command failed (the message holds its output).
+    """
+    compiler = find_compiler()
+    if compiler is None:
+        raise CompileError("no C compiler found (set $CC or install gcc)")
+    cc = compiler[0]
+    jobs = jobs or max(1, min(4, os.cpu_count() or 1))
+    t0 = time.perf_counter()
+    out = exp.out_dir
+    bdir = out / "build"
+    if bdir.exists():
+        shutil.rmtree(bdir)
+    bdir.mkdir()
+    res = BuildResult(flags=tuple(flags))
+    own = [out / "quadx.c"] + [out / n for n in ("main.c", "bench.c") if (out / n).is_file()]
+    gen = list(exp.sources.values())
+    cmds = []
+    for src in sorted(gen, key=lambda p: -p.stat().st_size) + own:
+        warn = GEN_WARNINGS if src in gen else WARNINGS
+        argv = [cc, *flags, "-fPIC", *warn, "-c", str(src), "-o", str(bdir / f"{src.stem}.o")]
+        cmds.append((src.name, argv))
+    res.commands += [argv for _, argv in cmds]
+    for name, err in _run_all(cmds, jobs).items():
+        lines = [ln for ln in err.splitlines() if "warning:" in ln]
+        if lines:
+            res.warnings[name] = lines
+    res.project_warnings = sum(len(res.warnings.get(p.name, [])) for p in own)
+    links = []
+    for part, src in exp.sources.items():
+        lib = bdir / f"lib{src.stem[: -len('_gen')]}.so"
+        links.append((part, [cc, "-shared", str(bdir / f"{src.stem}.o"), "-o", str(lib), "-lm"]))
+        res.libraries[part] = lib
+    objs = [str(bdir / "quadx.o")] + [str(bdir / f"{p.stem}.o") for p in gen]
+    links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / "libquadx.so"), "-lm"]))
+    res.libraries["all"] = bdir / "libquadx.so"
+    for name, prog in (("demo", "main"), ("bench", "bench")):
+        if (out / f"{prog}.c").is_file():
+            exe = out / f"quadx_{name}"
+            links.append((name, [cc, *flags, str(bdir / f"{prog}.o"), *objs, "-o", str(exe), "-lm"]))
+            res.executables[name] = exe
+    res.commands += [argv for _, argv in links]
+    _run_all(links, jobs)
+    res.compile_s = time.perf_counter() - t0
+    return res

@@ -1,0 +1,246 @@
+"""An NMPC step CasADi can emit as self-contained C: SQP (``sqpmethod``) with the ``qrqp`` QP solver.
+
+Why this solver. IPOPT-based solvers generate C that calls libipopt (and a linear solver) at
+link time, so the step would not run without them. CasADi 3.8 generates ``sqpmethod`` and its
+active-set QP solver ``qrqp`` entirely as C (sparse QR included), with no library beyond libm.
+The NLP is the NMPC's own multiple-shooting problem (:func:`quadx.mpc.build_shooting_nlp`,
+scaled, bounds as variable bounds); SQP gets the structured derivatives (one RK4 Jacobian and
+one Lagrangian Hessian per interval, mapped over the horizon), so the generated code holds each
+once and loops over the intervals: it compiles in seconds, where the derivative of the whole
+NLP as one straight line takes minutes at -O2.
+
+The exported Function ``quadx_cg_nmpc_step(x, x_ref, w, lam_x, lam_g, warm)`` does the whole
+step: it shifts the previous primal-dual solution by one interval (or, with ``warm = 0``, starts
+cold from the measured state at hover inputs), solves, and returns the first rotor command with
+the new solution, which the caller passes back at the next step. :class:`CodegenNMPC` drives the
+same Function from Python (symbolic, or a compiled library) as a :class:`quadx.sim.Controller`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.model import check_state
+from quadx.mpc import DEFAULT_Q, DEFAULT_R, NMPCSettings, build_shooting_nlp, lqr_terminal_cost, sample_reference
+from quadx.mpc._ocp import NZ, ShootingNLP
+from quadx.names import NU, NX
+from quadx.params import QuadParams
+from quadx.sim import StepRecord
+
+__all__ = ["CodegenNMPC", "NMPCStep", "build_nmpc_step", "task_b_settings"]
+
+
+def task_b_settings() -> NMPCSettings:
+    """The NMPC issue's benchmark problem: N = 20, dt = 0.05 s, Q, R = 1e-6 I, Q_e = 10 Q."""
+    Q = np.diag(DEFAULT_Q)
+    return NMPCSettings(N=20, dt=0.05, substeps=1, Q=Q, R=DEFAULT_R, Q_e=10.0 * Q, tol=1e-6)
+
+
+@dataclass(frozen=True, eq=False)
+class NMPCStep:
+    """The generated-solver NMPC step and the sizes its C wrapper needs.
+
+    Attributes
+    ----------
+    function : casadi.Function
+        ``(x (12), x_ref (12 x N+1), w (n_w), lam_x (n_w), lam_g (n_g), warm) ->
+        (u (4), w_next, lam_x_next, lam_g_next)``.
+    ocp : ShootingNLP
+        The NLP it solves.
+    settings : NMPCSettings
+        Horizon, sample time, weights.
+    max_iter : int
+        SQP iteration limit per step.
+    """
+
+    function: ca.Function
+    ocp: ShootingNLP
+    settings: NMPCSettings
+    max_iter: int
+
+    @property
+    def N(self) -> int:
+        """Horizon, intervals."""
+        return self.settings.N
+
+    @property
+    def n_w(self) -> int:
+        """Decision variables (scaled states and inputs)."""
+        return self.ocp.n_w
+
+    @property
+    def n_g(self) -> int:
+        """Equality constraints (initial state and shooting gaps)."""
+        return self.ocp.n_g
+
+
+def _structured_derivatives(ocp: ShootingNLP) -> dict[str, ca.Function]:
+    """``jac_fg`` and ``hess_lag`` for sqpmethod from the NLP's per-interval derivative Functions."""
+    funs = ocp.solver_functions
+    W, P = ca.MX.sym("x", ocp.n_w), ca.MX.sym("p", ocp.nlp["p"].numel())
+    cost = ca.Function(
+        "nmpc_cost", [ocp.nlp["x"], ocp.nlp["p"]], [ocp.nlp["f"], ca.gradient(ocp.nlp["f"], ocp.nlp["x"])]
+    )
+    f, grad_f = cost(W, P)
+    g, jac_g = funs["jac_g"](W, P)
+    jac_fg = ca.Function("nlp_jac_fg", [W, P], [f, grad_f, g, jac_g], ["x", "p"], ["f", "grad_f_x", "g", "jac_g_x"])
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", ocp.n_g)
+    H = ca.triu2symm(funs["hess_lag"](W, P, lam_f, lam_g))
+    hess = ca.Function("nlp_hess_l", [W, P, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
+    return {"jac_fg": jac_fg, "hess_lag": hess}
+
+
+def build_nmpc_step(
+    params: QuadParams,
+    settings: NMPCSettings | None = None,
+    *,
+    max_iter: int = 20,
+    tol: float = 1e-9,
+    name: str = "quadx_cg_nmpc_step",
+) -> NMPCStep:
+    """Build the NMPC step Function (SQP with qrqp), ready for C generation.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The prediction model's vehicle.
+    settings : NMPCSettings, optional
+        Horizon, weights, tilt limit; default :func:`task_b_settings`. ``Q_e = None`` means the
+        LQR Riccati matrix (:func:`quadx.mpc.lqr_terminal_cost`).
+    max_iter : int
+        SQP iterations per step at most.
+    tol : float
+        SQP primal and dual infeasibility tolerance (``tol_pr``, ``tol_du``).
+    name : str
+        The Function's (and generated C entry point's) name.
+
+    Returns
+    -------
+    NMPCStep
+    """
+    settings = task_b_settings() if settings is None else settings
+    if not isinstance(settings, NMPCSettings):
+        raise ParameterError(f"settings must be an NMPCSettings, got {type(settings).__name__}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
+        raise ParameterError(f"max_iter must be a positive integer, got {max_iter!r}")
+    if not (np.isfinite(tol) and tol > 0):
+        raise ParameterError(f"tol must be positive and finite, got {tol!r}")
+    local = NMPCSettings(**{**_fields(settings), "compiled": False, "block_derivatives": True})
+    Q_e = local.Q_e if local.Q_e is not None else lqr_terminal_cost(params, local)
+    ocp = build_shooting_nlp(params, local, Q_e)
+    qp_opts = {"print_iter": False, "print_header": False, "print_info": False, "error_on_fail": False}
+    opts = {
+        "qpsol": "qrqp",
+        "qpsol_options": qp_opts,
+        "print_header": False,
+        "print_iteration": False,
+        "print_status": False,
+        "print_time": False,
+        "error_on_fail": False,
+        "max_iter": max_iter,
+        "tol_pr": float(tol),
+        "tol_du": float(tol),
+        **_structured_derivatives(ocp),
+    }
+    solver = ca.nlpsol("nmpc_sqp", "sqpmethod", ocp.nlp, opts)
+    N = local.N
+    x, x_ref = ca.MX.sym("x", NX), ca.MX.sym("x_ref", NX, N + 1)
+    w, lam_x, lam_g = ca.MX.sym("w", ocp.n_w), ca.MX.sym("lam_x", ocp.n_w), ca.MX.sym("lam_g", ocp.n_g)
+    warm = ca.MX.sym("warm")
+    xs = x / ca.DM(ocp.x_scale)
+    last_v = w[(N - 1) * NZ + NX : N * NZ]
+    w_shift = ca.vertcat(xs, w[NZ + NX :], last_v, ocp.shoot(w[N * NZ :], last_v))
+    lx_shift = ca.vertcat(lam_x[NZ:], lam_x[(N - 1) * NZ + NX : N * NZ], lam_x[N * NZ :])
+    lg_shift = ca.vertcat(lam_g[NX:], lam_g[-NX:])
+    w_cold = ca.vertcat(*([ca.vertcat(xs, ca.DM.zeros(NU))] * N), xs)
+    sol = solver(
+        x0=ca.if_else(warm, w_shift, w_cold),
+        lam_x0=ca.if_else(warm, lx_shift, ca.DM.zeros(ocp.n_w)),
+        lam_g0=ca.if_else(warm, lg_shift, ca.DM.zeros(ocp.n_g)),
+        p=ca.vertcat(x, ca.vec(x_ref)),
+        lbx=ocp.lbw,
+        ubx=ocp.ubw,
+        lbg=0,
+        ubg=0,
+    )
+    u = ca.fmin(ca.fmax(ocp.omega_h + ocp.u_scale * sol["x"][NX:NZ], params.omega_min), params.omega_max)
+    function = ca.Function(
+        name,
+        [x, x_ref, w, lam_x, lam_g, warm],
+        [u, sol["x"], sol["lam_x"], sol["lam_g"]],
+        ["x", "x_ref", "w", "lam_x", "lam_g", "warm"],
+        ["u", "w_next", "lam_x_next", "lam_g_next"],
+    )
+    return NMPCStep(function=function, ocp=ocp, settings=local, max_iter=max_iter)
+
+
+def _fields(settings: NMPCSettings) -> dict:
+    from dataclasses import fields
+
+    return {f.name: getattr(settings, f.name) for f in fields(settings)}
+
+
+class CodegenNMPC:
+    """Drive an :class:`NMPCStep` Function from Python: a :class:`quadx.sim.Controller`.
+
+    The same state machine as the generated C wrapper ``quadx_nmpc_step``: the first call (and
+    the first after :meth:`reset`) starts cold, later calls pass the previous solution back.
+
+    Parameters
+    ----------
+    step : NMPCStep
+        The step (its ``function`` is used unless ``function`` is given).
+    reference : callable
+        ``reference(t) -> x_ref`` (12,), sampled at t + j dt, j = 0..N.
+    function : casadi.Function, optional
+        A Function with the same signature, e.g. ``casadi.external`` of the compiled C.
+
+    Attributes
+    ----------
+    last_step : StepRecord
+        ``solve_s`` of the Function call; ``success`` False if the command is not finite.
+    """
+
+    def __init__(self, step: NMPCStep, reference: Callable[[float], np.ndarray], *, function=None) -> None:
+        if not isinstance(step, NMPCStep):
+            raise ParameterError(f"step must be an NMPCStep, got {type(step).__name__}")
+        if not callable(reference):
+            raise ParameterError("reference must be a callable t -> x_ref (12,)")
+        self.step = step
+        self.reference = reference
+        self.function = step.function if function is None else function
+        self._offsets = step.settings.dt * np.arange(step.N + 1)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous solution: the next step starts cold."""
+        self._w = np.zeros(self.step.n_w)
+        self._lam_x = np.zeros(self.step.n_w)
+        self._lam_g = np.zeros(self.step.n_g)
+        self._warm = 0.0
+        self.last_step = StepRecord()
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s)."""
+        x = check_state(x, name="x")
+        X_ref = sample_reference(self.reference, float(t) + self._offsets)
+        t0 = time.perf_counter()
+        u, w, lam_x, lam_g = self.function(x, X_ref.T, self._w, self._lam_x, self._lam_g, self._warm)
+        solve_s = time.perf_counter() - t0
+        u = np.asarray(u, dtype=float).ravel()
+        ok = bool(np.isfinite(u).all())
+        if ok:
+            self._w = np.asarray(w, dtype=float).ravel()
+            self._lam_x = np.asarray(lam_x, dtype=float).ravel()
+            self._lam_g = np.asarray(lam_g, dtype=float).ravel()
+            self._warm = 1.0
+        else:
+            self._warm = 0.0
+        self.last_step = StepRecord(status="ok" if ok else "non-finite", success=ok, solve_s=solve_s)
+        return u

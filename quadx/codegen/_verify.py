@@ -1,0 +1,301 @@
+"""Check a built C export against its Python twins: functions, controllers, closed loops.
+
+Three comparisons, each with the bar of the C-export issue:
+
+* every generated model Function, loaded with ``casadi.external``, against the symbolic one on
+  random inputs (relative error, infinity norm per output, <= 1e-12), and the typed C wrappers
+  of ``quadx.c`` through ``ctypes`` against the same;
+* the C LQR law against :class:`quadx.linearize.LQRController`, the C NMPC step against the same
+  step Function evaluated by CasADi from Python, on the same inputs (rad/s, <= 1e-9);
+* the C closed loop (``quadx_demo``, plant = generated RK4) against
+  :func:`quadx.sim.run_closed_loop` with the Python twins (max position difference, m, <= 1e-6).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import io
+import subprocess
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from quadx.codegen._compile import BuildResult
+from quadx.codegen._export import Export
+from quadx.codegen._nmpc_c import CodegenNMPC
+from quadx.errors import QuadxError
+from quadx.mpc import figure8_reference
+from quadx.names import NU, NX
+from quadx.sim import run_closed_loop
+
+__all__ = ["BAR_CLOSED_LOOP_M", "BAR_CONTROLLERS", "BAR_FUNCTIONS", "Verification", "verify"]
+
+#: Largest relative error accepted for a generated model Function.
+BAR_FUNCTIONS = 1e-12
+#: Largest absolute error (rad/s) accepted for a C controller's command.
+BAR_CONTROLLERS = 1e-9
+#: Largest position difference (m) accepted between the C and the Python closed loop.
+BAR_CLOSED_LOOP_M = 1e-6
+
+#: Task B: the figure-eight from rest at (0, 0, 1) m, 200 steps.
+TASK_B_STEPS = 200
+
+
+@dataclass
+class Verification:
+    """The largest differences between the C export and Python.
+
+    Attributes
+    ----------
+    functions : dict
+        Model function name -> largest relative error (inf norm per output) over the samples.
+    controllers : dict
+        ``"lqr"``, ``"nmpc"`` -> largest absolute command difference, rad/s.
+    closed_loop : dict
+        Controller -> ``{"steps", "max_position_diff_m", "max_state_diff", "rmse_m"}``.
+    verified : bool
+        All three within their bars.
+    """
+
+    functions: dict[str, float] = field(default_factory=dict)
+    controllers: dict[str, float] = field(default_factory=dict)
+    closed_loop: dict[str, dict[str, Any]] = field(default_factory=dict)
+    verified: bool = False
+
+    @property
+    def max_rel_error_functions(self) -> float:
+        """Largest relative error over the model functions."""
+        return max(self.functions.values(), default=0.0)
+
+    @property
+    def max_abs_error_controllers(self) -> float:
+        """Largest command difference over the controllers, rad/s."""
+        return max(self.controllers.values(), default=0.0)
+
+    @property
+    def closed_loop_max_position_diff_m(self) -> float:
+        """Largest closed-loop position difference over the controllers, m."""
+        return max((c["max_position_diff_m"] for c in self.closed_loop.values()), default=0.0)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready figures (the ``quadx codegen --json`` keys and the details)."""
+        return {
+            "verified": self.verified,
+            "max_rel_error_functions": self.max_rel_error_functions,
+            "max_abs_error_controllers": self.max_abs_error_controllers,
+            "closed_loop_max_position_diff_m": self.closed_loop_max_position_diff_m,
+            "function_errors": self.functions,
+            "controller_errors": self.controllers,
+            "closed_loop": self.closed_loop,
+            "bars": {
+                "functions_rel": BAR_FUNCTIONS,
+                "controllers_abs": BAR_CONTROLLERS,
+                "closed_loop_m": BAR_CLOSED_LOOP_M,
+            },
+        }
+
+
+def _rel(a, b) -> float:
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    scale = float(np.max(np.abs(b))) if b.size else 0.0
+    diff = float(np.max(np.abs(a - b))) if b.size else 0.0
+    return diff / scale if scale > 0 else diff
+
+
+def _random_states(rng: np.random.Generator, n: int) -> np.ndarray:
+    scale = np.array([2, 2, 2, 2, 2, 2, 0.6, 0.6, 3.0, 4, 4, 4], dtype=float)
+    return rng.uniform(-1, 1, size=(n, NX)) * scale
+
+
+def _random_inputs(exp: Export, rng: np.random.Generator, n: int) -> np.ndarray:
+    hi = exp.params.omega_max if np.isfinite(exp.params.omega_max) else 2 * exp.params.omega_h
+    return rng.uniform(exp.params.omega_min, hi, size=(n, NU))
+
+
+def _samples(exp: Export, fun: ca.Function, rng: np.random.Generator, n: int) -> list[list[np.ndarray]]:
+    X, U = _random_states(rng, n), _random_inputs(exp, rng, n)
+    model_p = exp.params.as_vector()
+    out = []
+    for k in range(n):
+        args = []
+        for name in fun.name_in():
+            if name == "x":
+                args.append(X[k])
+            elif name in ("u", "omega"):
+                args.append(U[k])
+            elif name == "p":
+                args.append(model_p * rng.uniform(0.9, 1.1, size=model_p.size))
+            elif name == "wrench":
+                mixer = next(e.function for e in exp.functions if e.key == "mixer")
+                args.append(np.asarray(mixer(U[k]), dtype=float).ravel())
+            else:
+                raise QuadxError(f"no sampler for input {name!r} of {fun.name()}")
+        out.append(args)
+    return out
+
+
+def _check_functions(exp: Export, built: BuildResult, rng: np.random.Generator, n: int) -> dict[str, float]:
+    errors: dict[str, float] = {}
+    lib = ctypes.CDLL(str(built.libraries["all"])) if "all" in built.libraries else None
+    for e in exp.functions:
+        ext = ca.external(e.cg_name, str(built.libraries["model"]))
+        worst = 0.0
+        for args in _samples(exp, e.function, rng, n):
+            ref = [np.asarray(r, dtype=float) for r in e.function.call(args)]
+            got = [np.asarray(r, dtype=float) for r in ext.call(args)]
+            worst = max(worst, *(_rel(g, r) for g, r in zip(got, ref, strict=True)))
+            if lib is not None:
+                worst = max(
+                    worst,
+                    *(_rel(g, r) for g, r in zip(_ctypes_call(lib, e.c_name, e.function, args), ref, strict=True)),
+                )
+        errors[e.key] = worst
+    return errors
+
+
+def _ctypes_call(lib: ctypes.CDLL, c_name: str, fun: ca.Function, args) -> list[np.ndarray]:
+    """Call a typed wrapper ``int c_name(const double in..., double out...)``; column-major outputs."""
+    c_in = [np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F")) for a in args]
+    c_out = [np.zeros(fun.sparsity_out(i).numel()) for i in range(fun.n_out())]
+    ptr = ctypes.POINTER(ctypes.c_double)
+    cfun = getattr(lib, c_name)
+    cfun.restype = ctypes.c_int
+    cfun.argtypes = [ptr] * (len(c_in) + len(c_out))
+    flag = cfun(*[a.ctypes.data_as(ptr) for a in c_in + c_out])
+    if flag != 0:
+        raise QuadxError(f"{c_name} returned {flag}")
+    return [o.reshape(fun.sparsity_out(i).size2(), fun.sparsity_out(i).size1()).T for i, o in enumerate(c_out)]
+
+
+def _check_lqr(exp: Export, built: BuildResult, rng: np.random.Generator, n: int) -> float:
+    ext = ca.external(exp.lqr_function.name(), str(built.libraries["lqr"]))
+    lib = ctypes.CDLL(str(built.libraries["all"])) if "all" in built.libraries else None
+    X, R = _random_states(rng, n) * 0.5, _random_states(rng, n) * 0.5
+    worst = 0.0
+    ctrl = exp.lqr
+    saved = ctrl.reference
+    try:
+        for x, x_ref in zip(X, R, strict=True):
+            ctrl.reference = lambda t, _r=x_ref: _r
+            u_py = ctrl(0.0, x)
+            worst = max(worst, float(np.max(np.abs(np.asarray(ext(x, x_ref), dtype=float).ravel() - u_py))))
+            if lib is not None:
+                (u_c,) = _ctypes_call(lib, "quadx_lqr", exp.lqr_function, [x, x_ref])
+                worst = max(worst, float(np.max(np.abs(u_c.ravel() - u_py))))
+    finally:
+        ctrl.reference = saved
+    return worst
+
+
+def _python_nmpc(exp: Export, steps: int):
+    """A Python-driven closed loop of the NMPC step, recording every call's inputs and command."""
+    step = exp.nmpc
+    ref = figure8_reference()
+    calls: list[list[Any]] = []
+    outs: list[np.ndarray] = []
+
+    def recording(*args):
+        res = step.function(*args)
+        calls.append([np.array(a, dtype=float) for a in args])
+        outs.append(np.asarray(res[0], dtype=float).ravel())
+        return res
+
+    ctrl = CodegenNMPC(step, ref, function=recording)
+    res = run_closed_loop(exp.params, ctrl, _task_b_x0(), steps * step.settings.dt, step.settings.dt, reference=ref)
+    return res, calls, outs
+
+
+def _check_nmpc(exp: Export, built: BuildResult, calls, outs) -> float:
+    """Replay the recorded inputs through the compiled library; largest command difference."""
+    ext = ca.external(exp.nmpc.function.name(), str(built.libraries["nmpc"]))
+    worst = 0.0
+    for args, u_py in zip(calls, outs, strict=True):
+        u_c = np.asarray(ext(*args)[0], dtype=float).ravel()
+        worst = max(worst, float(np.max(np.abs(u_c - u_py))))
+    return worst
+
+
+def _task_b_x0() -> np.ndarray:
+    x0 = np.zeros(NX)
+    x0[2] = 1.0
+    return x0
+
+
+def run_demo(built: BuildResult, controller: str, steps: int) -> np.ndarray:
+    """Run ``quadx_demo controller steps`` and return its CSV as an array (steps + 1, 20)."""
+    proc = subprocess.run(
+        [str(built.executables["demo"]), controller, str(steps)], capture_output=True, text=True, check=False
+    )
+    if proc.returncode != 0:
+        raise QuadxError(f"quadx_demo {controller} failed ({proc.returncode}): {proc.stderr[-2000:]}")
+    return np.genfromtxt(io.StringIO(proc.stdout), delimiter=",", names=None, skip_header=1)
+
+
+def _python_lqr(exp: Export, steps: int):
+    ref = figure8_reference()
+    ctrl = exp.lqr
+    saved = ctrl.reference
+    ctrl.reference = ref
+    try:
+        return run_closed_loop(exp.params, ctrl, _task_b_x0(), steps * exp.dt, exp.dt, reference=ref)
+    finally:
+        ctrl.reference = saved
+
+
+def _check_closed_loop(built: BuildResult, controller: str, res) -> dict[str, Any]:
+    steps = len(res.t) - 1 if not res.diverged else round(res.metrics["duration_s"] / res.dt)
+    data = run_demo(built, controller, max(steps, 1))
+    X_c = data[:, 1 : 1 + NX]
+    n = min(len(res.X), len(X_c))
+    diff = np.abs(X_c[:n] - res.X[:n])
+    return {
+        "steps": int(n - 1),
+        "max_position_diff_m": float(np.max(np.linalg.norm(X_c[:n, 0:3] - res.X[:n, 0:3], axis=1))),
+        "max_state_diff": float(diff.max()),
+        "rmse_m": float(res.metrics["rmse_m"]),
+        "python_diverged": bool(res.diverged),
+    }
+
+
+def verify(
+    exp: Export, built: BuildResult, *, samples: int = 50, steps: int = TASK_B_STEPS, seed: int = 0
+) -> Verification:
+    """Compare the built export with Python (see the module docstring for what and the bars).
+
+    Parameters
+    ----------
+    exp : Export
+        The generated export.
+    built : BuildResult
+        Its build (:func:`quadx.codegen.build`).
+    samples : int
+        Random inputs per function and for the LQR law.
+    steps : int
+        Closed-loop steps (task B: 200).
+    seed : int
+        Seed of the random inputs.
+
+    Returns
+    -------
+    Verification
+    """
+    rng = np.random.default_rng(seed)
+    out = Verification()
+    out.functions = _check_functions(exp, built, rng, samples)
+    if exp.lqr_function is not None:
+        out.controllers["lqr"] = _check_lqr(exp, built, rng, samples)
+    if exp.nmpc is not None:
+        res, calls, outs = _python_nmpc(exp, steps)
+        out.controllers["nmpc"] = _check_nmpc(exp, built, calls, outs)
+        if "demo" in built.executables:
+            out.closed_loop["nmpc"] = _check_closed_loop(built, "nmpc", res)
+    if exp.lqr is not None and "demo" in built.executables:
+        out.closed_loop["lqr"] = _check_closed_loop(built, "lqr", _python_lqr(exp, steps))
+    out.verified = (
+        out.max_rel_error_functions <= BAR_FUNCTIONS
+        and out.max_abs_error_controllers <= BAR_CONTROLLERS
+        and out.closed_loop_max_position_diff_m <= BAR_CLOSED_LOOP_M
+    )
+    return out

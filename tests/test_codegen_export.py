@@ -1,0 +1,165 @@
+"""The C export: generate, compile with gcc (no mocks), load, and compare with Python.
+
+Generated model functions go through ``casadi.external`` and the typed wrappers through
+``ctypes``; the C closed loop (``quadx_demo``) is compared with :func:`quadx.sim.run_closed_loop`.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import shutil
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from quadx.cli import main
+from quadx.codegen import build, find_compiler, generate, lqr_function, verify
+from quadx.codegen._verify import run_demo
+from quadx.errors import ParameterError
+from quadx.linearize import LQRController, design_lqr
+from quadx.mpc import figure8_reference
+from quadx.sim import plant_step, run_closed_loop
+
+pytestmark = pytest.mark.skipif(find_compiler() is None, reason="needs a C compiler")
+
+
+@pytest.fixture(scope="module")
+def exported(tmp_path_factory, crazyflie):
+    exp = generate(tmp_path_factory.mktemp("c-export"), crazyflie, label="crazyflie")
+    return exp, build(exp)
+
+
+def test_files_and_readable_header(exported):
+    exp, _ = exported
+    names = {f.name for f in exp.files}
+    for name in ("quadx.h", "quadx.c", "main.c", "Makefile", "quadx_model_gen.c", "quadx_nmpc_gen.c"):
+        assert name in names
+    header = (exp.out_dir / "quadx.h").read_text()
+    assert "#define QUADX_NX 12" in header and "#define QUADX_NMPC_N 20" in header
+    assert "int quadx_rk4_step(const double x[12], const double u[4], double x_next[12]);" in header
+    assert "int quadx_jacobians(const double x[12], const double u[4], double A[144], double B[48]);" in header
+    assert "phi (rad)" in header and "rad/s" in header
+
+
+def test_no_warnings_in_project_files(exported):
+    _, built = exported
+    assert built.project_warnings == 0, built.warnings
+    assert "-Wall" in built.commands[0] and "-Wextra" in built.commands[0]
+
+
+def test_external_functions_equal_symbolic(exported, crazyflie):
+    exp, built = exported
+    rng = np.random.default_rng(1)
+    for e in exp.functions:
+        ext = ca.external(e.cg_name, str(built.libraries["model"]))
+        for _ in range(10):
+            args = []
+            for name in e.function.name_in():
+                n = e.function.sparsity_in(e.function.index_in(name)).numel()
+                args.append(crazyflie.as_vector() if name == "p" else rng.uniform(0.5, 2000.0 if n == 4 else 1.0, n))
+            for got, ref in zip(ext.call(args), e.function.call(args), strict=True):
+                got, ref = np.asarray(got), np.asarray(ref)
+                assert np.max(np.abs(got - ref)) <= 1e-12 * max(1.0, np.max(np.abs(ref))), e.key
+
+
+def test_ctypes_rk4_and_lqr(exported, crazyflie):
+    exp, built = exported
+    lib = ctypes.CDLL(str(built.libraries["all"]))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    x = np.array([0.1, -0.2, 1.0, 0.3, -0.1, 0.05, 0.1, -0.05, 0.3, 0.2, -0.1, 0.05])
+    u = crazyflie.omega_h + np.array([3.0, -2.0, 1.0, 0.0])
+    out = np.zeros(12)
+    assert lib.quadx_rk4_step(x.ctypes.data_as(ptr), u.ctypes.data_as(ptr), out.ctypes.data_as(ptr)) == 0
+    np.testing.assert_array_equal(out, np.asarray(plant_step(crazyflie, 0.05)(x, u)).ravel())
+    x_ref = np.zeros(12)
+    x_ref[2] = 1.0
+    exp.lqr.reference = lambda t: x_ref
+    u_c = np.zeros(4)
+    assert lib.quadx_lqr(x.ctypes.data_as(ptr), x_ref.ctypes.data_as(ptr), u_c.ctypes.data_as(ptr)) == 0
+    np.testing.assert_allclose(u_c, exp.lqr(0.0, x), rtol=0, atol=1e-9)
+
+
+def test_verify_meets_the_bars(exported):
+    exp, built = exported
+    ver = verify(exp, built, samples=20)
+    assert ver.max_rel_error_functions <= 1e-12
+    assert ver.controllers["lqr"] <= 1e-9 and ver.controllers["nmpc"] <= 1e-9
+    assert ver.closed_loop["nmpc"]["steps"] == 200
+    assert ver.closed_loop_max_position_diff_m <= 1e-6
+    assert ver.verified
+    assert ver.closed_loop["nmpc"]["rmse_m"] < 0.08  # the figure-eight is tracked
+
+
+def test_c_nmpc_loop_tracks_and_stays_in_limits(exported, crazyflie):
+    _, built = exported
+    data = run_demo(built, "nmpc", 60)
+    U = data[:-1, 13:17]
+    assert np.all((U >= crazyflie.omega_min) & (U <= crazyflie.omega_max))
+    err = np.linalg.norm(data[:, 1:4] - data[:, 17:20], axis=1)
+    assert err[-1] < 0.15
+
+
+def test_lqr_function_equals_controller_with_yaw_and_cap(crazyflie):
+    ctrl = LQRController(design_lqr(crazyflie), max_position_error_m=0.5)
+    fun = lqr_function(ctrl)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        x, x_ref = rng.normal(size=12) * 0.5, rng.normal(size=12) * 0.5
+        x[8], x_ref[8] = rng.uniform(-9, 9), rng.uniform(-4, 4)
+        ctrl.reference = lambda t, _r=x_ref: _r
+        np.testing.assert_allclose(np.asarray(fun(x, x_ref)).ravel(), ctrl(0.0, x), rtol=0, atol=1e-9)
+
+
+def test_makefile_builds_and_flies(tmp_path, crazyflie):
+    if shutil.which("make") is None:
+        pytest.skip("needs make")
+    exp = generate(tmp_path, crazyflie, what=("lqr", "example"))
+    assert exp.nmpc is None and "#define QUADX_HAS_NMPC 0" in (tmp_path / "quadx.h").read_text()
+    proc = subprocess.run(["make", "-C", str(tmp_path)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert "warning" not in proc.stderr
+    run = subprocess.run([str(tmp_path / "quadx_demo"), "lqr", "40"], capture_output=True, text=True, check=True)
+    X_c = np.genfromtxt(run.stdout.splitlines()[1:], delimiter=",")[:, 1:13]
+    ref = figure8_reference()
+    exp.lqr.reference = ref
+    x0 = np.zeros(12)
+    x0[2] = 1.0
+    res = run_closed_loop(crazyflie, exp.lqr, x0, 40 * 0.05, 0.05, reference=ref)
+    assert np.max(np.abs(X_c - res.X)) <= 1e-9
+
+
+def test_regenerate_removes_stale_outputs(tmp_path, crazyflie):
+    generate(tmp_path, crazyflie, what=("lqr",))
+    (tmp_path / "build").mkdir()
+    (tmp_path / "build" / "libquadx_model.so").write_bytes(b"stale")
+    exp = generate(tmp_path, crazyflie, what=("model",))
+    assert not (tmp_path / "build").exists()
+    assert not (tmp_path / "quadx_lqr_gen.c").exists()
+    assert {f.name for f in exp.files} == {p.name for p in tmp_path.iterdir()}
+
+
+def test_bad_arguments(tmp_path, crazyflie):
+    with pytest.raises(ParameterError, match="out_dir"):
+        generate(None, crazyflie)
+    with pytest.raises(ParameterError, match="unknown parts"):
+        generate(tmp_path, crazyflie, what=("model", "rti"))
+    with pytest.raises(ParameterError, match="dt"):
+        generate(tmp_path, crazyflie, dt=0.0)
+
+
+def test_cli_json(tmp_path, capsys):
+    assert main(["codegen", "--out", str(tmp_path / "c"), "--what", "model", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in (
+        "files",
+        "compiled",
+        "verified",
+        "max_rel_error_functions",
+        "max_abs_error_controllers",
+        "closed_loop_max_position_diff_m",
+    ):
+        assert key in report
+    assert report["compiled"] is False and any(f.endswith("quadx.h") for f in report["files"])
