@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from quadx.cli._common import add_params_arguments, params_from_args, print_json
+from quadx.cli._simulate_fast import linear_mpc_controller, rti_controller
 from quadx.cli._simulate_mpc import circle_case, figure8_case, helix_case, nmpc_controller
 from quadx.errors import ParameterError
 from quadx.params import QuadParams
@@ -65,6 +66,8 @@ CONTROLLERS: dict[str, ControllerFactory] = {
     "lqr": _lqr,
     "dlqr": _dlqr,
     "nmpc": nmpc_controller,
+    "rti": rti_controller,
+    "linear-mpc": linear_mpc_controller,
 }
 
 

@@ -11,6 +11,7 @@ model, no integral action); rotor limits are the only input constraints; the til
 enforced as a box on roll and pitch (see :class:`NMPCSettings`).
 """
 
+from quadx.mpc._linear_mpc import LinearMPC, LinearMPCQP, LinearMPCSettings, build_linear_mpc_qp
 from quadx.mpc._nmpc import NMPC, NMPCPrediction, ipopt_options, lqr_terminal_cost
 from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import (
@@ -29,20 +30,29 @@ from quadx.mpc._references import (
     sample_reference,
     step_reference,
 )
+from quadx.mpc._rti import RTI, RTIFunctions, RTISettings, build_rti_functions
 from quadx.mpc._settings import DEFAULT_Q, DEFAULT_R, NMPCSettings, weight_matrix
 
 __all__ = [
     "DEFAULT_Q",
     "DEFAULT_R",
     "NMPC",
+    "RTI",
     "CircleReference",
     "FigureEightReference",
     "HelixReference",
     "InfeasibleReferenceError",
     "InterpolatedReference",
+    "LinearMPC",
+    "LinearMPCQP",
+    "LinearMPCSettings",
     "NMPCPrediction",
     "NMPCSettings",
+    "RTIFunctions",
+    "RTISettings",
     "ShootingNLP",
+    "build_linear_mpc_qp",
+    "build_rti_functions",
     "build_shooting_nlp",
     "check_reference",
     "circle_reference",

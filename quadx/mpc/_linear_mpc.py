@@ -1,0 +1,479 @@
+"""Linear MPC about hover on OSQP: the QP is built once, each step only updates its vectors.
+
+Prediction model: the hover linearisation of :mod:`quadx.linearize` (exact Jacobians of the one
+model), discretised by zero-order hold at the MPC's ``dt`` (``control.c2d``). With rotor inputs
+scaled as ``v = (omega - omega_h) / input_scale`` and absolute states (position and yaw do not
+enter the hover dynamics, so the hover offset vanishes), the model is
+``x_{k+1} = A_d x_k + B_d input_scale v_k``.
+
+The QP (OSQP's form ``min 0.5 z' P z + q' z  s.t.  l <= A z <= u``) is affine in the parameter
+vector ``p = [x0 (12), x_ref,0 .. x_ref,N (12 each)]`` (SI units): ``q = M_q p``,
+``l = l_0 + M_l p``, ``u = u_0 + M_u p``, with P and A constant. The QP is sparse:
+``z = [x_0 .. x_N, v_0 .. v_{N-1}]``; the dynamics are equality rows, the first block row
+``-x_0 = -x0`` carries the measured state, rotor limits and the optional tilt box are identity
+rows. (A condensed form, states eliminated, 80 variables, is cheaper per ADMM iteration but
+ill-conditioned with the DARE terminal weight, condition number ~1e6: OSQP then needs 100-400
+iterations and stops inaccurate; it is not offered.)
+Cost: sum over k = 0..N-1 of (x_k - x_ref,k)' Q (x_k - x_ref,k) + (omega_k - omega_h)' R
+(omega_k - omega_h), plus (x_N - x_ref,N)' Q_e (x_N - x_ref,N), with Q_e the discrete LQR
+Riccati matrix by default (so that without active constraints the first move is the LQR's).
+
+For code generation (OSQP's ``codegen`` with ``parameters="vectors"``), :class:`LinearMPCQP`
+holds every matrix: set up OSQP with ``(P, M_q p, A, l_0 + M_l p, u_0 + M_u p)`` and
+:attr:`LinearMPC.osqp_settings`, then per step compute the three affine maps, update, solve and
+read ``omega = omega_h + input_scale * z[input_index]``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from quadx.errors import ParameterError
+from quadx.model import check_state
+from quadx.mpc._fallback import PlanFallback
+from quadx.mpc._nmpc import NMPCPrediction, lqr_terminal_cost
+from quadx.mpc._references import check_reference, hover_reference, sample_reference
+from quadx.mpc._settings import DEFAULT_Q, DEFAULT_R, weight_matrix
+from quadx.names import NU, NX, STATE_INDEX
+from quadx.params import QuadParams
+from quadx.sim import Controller, StepRecord
+
+__all__ = ["LinearMPC", "LinearMPCQP", "LinearMPCSettings", "build_linear_mpc_qp"]
+
+log = logging.getLogger(__name__)
+
+
+def _weight(value: Any, n: int, name: str) -> np.ndarray:
+    try:
+        return weight_matrix(value, n, name)
+    except ParameterError as exc:
+        raise ParameterError(str(exc).replace("NMPCSettings.", "LinearMPCSettings.")) from None
+
+
+@dataclass(frozen=True, eq=False)
+class LinearMPCSettings:
+    """How the linear MPC is built and solved; the defaults are benchmark task B's problem.
+
+    Parameters
+    ----------
+    N : int
+        Horizon length, intervals.
+    dt : float
+        Interval length and sample time, s (the zero-order-hold discretisation step).
+    Q : float or array_like
+        Stage state weight on (x - x_ref): scalar, (12,) diagonal or 12 x 12 (SI units).
+    R : float or array_like
+        Stage input weight on (omega - omega_h), per (rad/s)^2: scalar, (4,) or 4 x 4.
+    Q_e : float or array_like, optional
+        Terminal weight. ``None`` (default): the discrete LQR Riccati (DARE) matrix for (Q, R)
+        at ``dt`` (:func:`quadx.mpc.lqr_terminal_cost`).
+    tilt_max_deg : float, optional
+        Tilt limit, deg, in (0, 90): a box of ``acos(sqrt(cos(tilt_max)))`` on roll and pitch of
+        the predicted states 1..N (as the NMPC). ``None``: no limit.
+    input_scale : float
+        Rotor-speed scale of the decision variables, rad/s: v = (omega - omega_h) / input_scale.
+        1000 rad/s makes the QP well conditioned (OSQP converges in about 20 iterations).
+    eps_abs, eps_rel : float
+        OSQP's absolute and relative tolerances.
+    max_iter : int
+        OSQP's iteration limit; a solve that hits it fails (and falls back).
+    rho : float
+        OSQP's initial ADMM step size (adapted when ``adaptive_rho``).
+    adaptive_rho : bool
+        Let OSQP adapt rho (each change refactors the KKT matrix; without it, steps with active
+        rotor or tilt limits can need thousands of iterations).
+    check_termination : int
+        OSQP checks convergence every this many iterations.
+    polishing : bool
+        OSQP's solution polishing (an extra KKT solve on the active set; exact solutions).
+    warm_start : bool
+        Start each solve from the previous primal-dual solution (OSQP ``warm_starting``).
+    check_reference : bool
+        Check that the horizon's reference needs thrust within the rotors' range
+        (:func:`quadx.mpc.check_reference`) and raise if not.
+    osqp_options : mapping
+        Extra OSQP settings, applied last.
+
+    Raises
+    ------
+    ParameterError
+        A field out of range, named.
+    """
+
+    N: int = 20
+    dt: float = 0.05
+    Q: Any = DEFAULT_Q
+    R: Any = DEFAULT_R
+    Q_e: Any = None
+    tilt_max_deg: float | None = None
+    input_scale: float = 1000.0
+    eps_abs: float = 1e-3
+    eps_rel: float = 1e-3
+    max_iter: int = 4000
+    rho: float = 0.1
+    adaptive_rho: bool = True
+    check_termination: int = 10
+    polishing: bool = False
+    warm_start: bool = True
+    check_reference: bool = True
+    osqp_options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("N", "max_iter", "check_termination"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ParameterError(f"LinearMPCSettings.{name} must be a positive integer, got {v!r}")
+            object.__setattr__(self, name, int(v))
+        for name in ("dt", "input_scale", "eps_abs", "eps_rel", "rho"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0):
+                raise ParameterError(f"LinearMPCSettings.{name} must be positive and finite, got {v!r}")
+            object.__setattr__(self, name, v)
+        if self.tilt_max_deg is not None and not (0.0 < float(self.tilt_max_deg) < 90.0):
+            raise ParameterError(f"LinearMPCSettings.tilt_max_deg must be in (0, 90) deg, got {self.tilt_max_deg!r}")
+        object.__setattr__(self, "Q", _weight(self.Q, NX, "Q"))
+        object.__setattr__(self, "R", _weight(self.R, NU, "R"))
+        if self.Q_e is not None:
+            object.__setattr__(self, "Q_e", _weight(self.Q_e, NX, "Q_e"))
+        if not isinstance(self.osqp_options, Mapping):
+            raise ParameterError("LinearMPCSettings.osqp_options must be a mapping of OSQP setting names to values")
+        object.__setattr__(self, "osqp_options", dict(self.osqp_options))
+
+    @property
+    def tilt_box_rad(self) -> float | None:
+        """The roll/pitch bound enforcing :attr:`tilt_max_deg`, rad (``None`` without a limit)."""
+        if self.tilt_max_deg is None:
+            return None
+        return math.acos(math.sqrt(math.cos(math.radians(float(self.tilt_max_deg)))))
+
+
+@dataclass(frozen=True, eq=False)
+class LinearMPCQP:
+    """The linear MPC's QP in OSQP's form, affine in ``p = [x0, vec(X_ref)]`` (built once).
+
+    Attributes
+    ----------
+    P : scipy.sparse.csc_matrix
+        Cost Hessian (upper triangle), n x n.
+    A : scipy.sparse.csc_matrix
+        Constraint matrix, m x n.
+    M_q : numpy.ndarray or scipy.sparse.csr_matrix
+        q = M_q p, shape (n, n_p).
+    l_0, u_0 : numpy.ndarray
+        Constant parts of the bounds (m,); OSQP's infinity stands for unbounded.
+    M_l, M_u : numpy.ndarray or scipy.sparse.csr_matrix
+        l = l_0 + M_l p, u = u_0 + M_u p, shape (m, n_p).
+    input_index : numpy.ndarray
+        Indices into z of v_0 .. v_{N-1}, shape (N, 4).
+    A_d, B_d : numpy.ndarray
+        The discrete model (12 x 12, and 12 x 4 per rad/s).
+    Q_e : numpy.ndarray
+        Terminal weight used.
+    omega_h, input_scale : float
+        Input offset and scale, rad/s.
+    """
+
+    P: sp.csc_matrix
+    A: sp.csc_matrix
+    M_q: Any
+    l_0: np.ndarray
+    u_0: np.ndarray
+    M_l: Any
+    M_u: Any
+    input_index: np.ndarray
+    A_d: np.ndarray
+    B_d: np.ndarray
+    Q_e: np.ndarray
+    omega_h: float
+    input_scale: float
+
+    @property
+    def n(self) -> int:
+        """Number of variables."""
+        return int(self.P.shape[0])
+
+    @property
+    def m(self) -> int:
+        """Number of constraint rows."""
+        return int(self.A.shape[0])
+
+    def vectors(self, x0: np.ndarray, X_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(q, lb, ub)`` for the state ``x0`` (12,) and the horizon's reference ``X_ref`` (N + 1, 12)."""
+        p = np.concatenate([x0, np.ravel(X_ref)])
+        return self.M_q @ p, self.l_0 + self.M_l @ p, self.u_0 + self.M_u @ p
+
+
+def build_linear_mpc_qp(params: QuadParams, settings: LinearMPCSettings, Q_e: np.ndarray) -> LinearMPCQP:
+    """Build the linear MPC's QP for ``params`` and ``settings`` (once per controller).
+
+    Parameters
+    ----------
+    params : QuadParams
+        The prediction model's vehicle.
+    settings : LinearMPCSettings
+        Horizon, sample time, weights, tilt limit, input scale.
+    Q_e : numpy.ndarray, shape (12, 12)
+        Terminal weight.
+
+    Returns
+    -------
+    LinearMPCQP
+    """
+    from quadx.linearize import discretize, linearize
+
+    N, s = settings.N, settings.input_scale
+    sysd = discretize(linearize(params), settings.dt)
+    A_d, B_d = np.asarray(sysd.A, dtype=float), np.asarray(sysd.B, dtype=float)
+    Bs = B_d * s
+    Q, Rs = settings.Q, settings.R * s * s
+    omega_h = params.omega_h
+    inf = osqp.constant("OSQP_INFTY")
+    v_lo, v_hi = (params.omega_min - omega_h) / s, (params.omega_max - omega_h) / s
+    box = settings.tilt_box_rad
+    n_p = NX * (N + 2)
+    nxs = NX * (N + 1)
+    Qs = [Q] * N + [Q_e]
+    Qbar = sp.block_diag(Qs, format="csr")  # on x_0 .. x_N
+    T = np.zeros((2, NX))
+    T[0, STATE_INDEX["phi"]] = T[1, STATE_INDEX["theta"]] = 1.0
+
+    P = sp.block_diag([Qbar, sp.kron(sp.eye(N), Rs)], format="csc")
+    M_q = sp.vstack([sp.hstack([sp.csr_matrix((nxs, NX)), -Qbar]), sp.csr_matrix((NU * N, n_p))], format="csr")
+    Ax = sp.kron(sp.eye(N + 1), -sp.eye(NX)) + sp.kron(sp.eye(N + 1, k=-1), A_d)
+    Bu = sp.kron(sp.vstack([sp.csr_matrix((1, N)), sp.eye(N)]), Bs)
+    rows = [sp.hstack([Ax, Bu]), sp.hstack([sp.csr_matrix((NU * N, nxs)), sp.eye(NU * N)])]
+    lo, hi = [np.zeros(nxs), np.full(NU * N, v_lo)], [np.zeros(nxs), np.full(NU * N, v_hi)]
+    if box is not None:
+        rows.append(sp.hstack([sp.csr_matrix((2 * N, NX)), sp.kron(sp.eye(N), T), sp.csr_matrix((2 * N, NU * N))]))
+        lo.append(np.full(2 * N, -box))
+        hi.append(np.full(2 * N, box))
+    A = sp.vstack(rows, format="csc")
+    m = A.shape[0]
+    M_l = sp.csr_matrix((-np.ones(NX), (np.arange(NX), np.arange(NX))), shape=(m, n_p))
+    M_u = M_l
+    input_index = nxs + np.arange(NU * N).reshape(N, NU)
+    return LinearMPCQP(
+        P=P,
+        A=A,
+        M_q=M_q,
+        l_0=np.maximum(np.concatenate(lo), -inf),
+        u_0=np.minimum(np.concatenate(hi), inf),
+        M_l=M_l,
+        M_u=M_u,
+        input_index=input_index,
+        A_d=A_d,
+        B_d=B_d,
+        Q_e=np.asarray(Q_e, dtype=float),
+        omega_h=omega_h,
+        input_scale=s,
+    )
+
+
+class LinearMPC:
+    """Linear MPC about hover on OSQP; a :class:`quadx.sim.Controller`.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The prediction model's vehicle.
+    reference : callable, optional
+        ``reference(t) -> x_ref`` (12,), ideally with ``sample(times)``. Default: hover where the
+        first call finds the vehicle.
+    settings : LinearMPCSettings, optional
+        Horizon, weights, OSQP settings; default the benchmark problem with the DARE
+        terminal cost.
+    terminal_cost : array_like, optional
+        Terminal weight Q_e (12 x 12), overriding ``settings.Q_e``.
+    fallback : Controller or None or "lqr"
+        Used when a solve fails and the previous plan is used up (the NMPC's rules).
+
+    Attributes
+    ----------
+    qp : LinearMPCQP
+        The QP's matrices and affine parameter maps (for code generation).
+    osqp_settings : dict
+        The settings OSQP was set up with.
+    solver : osqp.OSQP
+        The solver, set up once.
+    last_step : StepRecord
+        Of the latest call: OSQP status, success, iterations, ``solve_s`` (vector update and
+        solve, s), fallback; ``extra`` has ``update_s``, ``qp_solve_s`` and ``call_s`` (s).
+    n_solves, n_failures, n_fallbacks : int
+        Counters since the last :meth:`reset`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from quadx.mpc import LinearMPC, hover_reference
+    >>> p = QuadParams.preset("crazyflie")
+    >>> mpc = LinearMPC(p, hover_reference((0.0, 0.0, 1.0)), fallback=None)
+    >>> x = np.zeros(12); x[2] = 1.0
+    >>> u = mpc(0.0, x)
+    >>> mpc.last_step.success, bool(np.allclose(u, p.omega_h, atol=1e-3))
+    (True, True)
+    """
+
+    def __init__(
+        self,
+        params: QuadParams,
+        reference: Callable[[float], np.ndarray] | None = None,
+        *,
+        settings: LinearMPCSettings | None = None,
+        terminal_cost=None,
+        fallback: Controller | str | None = "lqr",
+    ) -> None:
+        if not isinstance(params, QuadParams):
+            raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
+        settings = LinearMPCSettings() if settings is None else settings
+        if not isinstance(settings, LinearMPCSettings):
+            raise ParameterError(f"settings must be a LinearMPCSettings, got {type(settings).__name__}")
+        if reference is not None and not callable(reference):
+            raise ParameterError("reference must be a callable t -> x_ref (12,)")
+        self.params, self.settings, self.reference = params, settings, reference
+        if terminal_cost is not None:
+            Q_e = _weight(terminal_cost, NX, "Q_e")
+        elif settings.Q_e is not None:
+            Q_e = settings.Q_e
+        else:
+            Q_e = lqr_terminal_cost(params, settings)  # type: ignore[arg-type]  # uses Q, R, dt only
+        self.Q_e = Q_e
+        self._fallback = PlanFallback(params, fallback)
+        if reference is not None:
+            self._fallback.bind(reference)
+
+        self.qp = build_linear_mpc_qp(params, settings, Q_e)
+        self.osqp_settings: dict[str, Any] = {
+            "verbose": False,
+            "eps_abs": settings.eps_abs,
+            "eps_rel": settings.eps_rel,
+            "max_iter": settings.max_iter,
+            "rho": settings.rho,
+            "adaptive_rho": settings.adaptive_rho,
+            "check_termination": settings.check_termination,
+            "polishing": settings.polishing,
+            "warm_starting": settings.warm_start,
+            **settings.osqp_options,
+        }
+        self._offsets = settings.dt * np.arange(settings.N + 1)
+        self._u_lo, self._u_hi = params.omega_min, params.omega_max
+        self._q, self._lb, self._ub = np.zeros(self.qp.n), self.qp.l_0.copy(), self.qp.u_0.copy()
+        self.reset()
+
+    @property
+    def fallback(self) -> Controller | str | None:
+        """The fallback controller (``"lqr"`` until the reference is known)."""
+        return self._fallback.controller
+
+    def reset(self) -> None:
+        """Set OSQP up afresh (cold start), forget the plan and zero the counters."""
+        qp = self.qp
+        q, lb, ub = qp.vectors(np.zeros(NX), np.zeros((self.settings.N + 1, NX)))
+        self.solver = osqp.OSQP()
+        self.solver.setup(qp.P, q, qp.A, lb, ub, **self.osqp_settings)
+        # The extension object: update_data_vec/solve/info/solution without the Python wrapper's
+        # per-call copies (about 25 us per step); the public methods do the same work.
+        self._core = getattr(self.solver, "_solver", None)
+        self._plan_data: tuple | None = None
+        self._timing = (0.0, 0.0)
+        self._fallback.reset()
+        self.n_solves = self.n_failures = self.n_fallbacks = 0
+        self.last_step = StepRecord()
+
+    def _vectors(self, x: np.ndarray, X_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`LinearMPCQP.vectors` without the sparse products (q = -Q_k x_ref,k; x0 rows)."""
+        q, lb, ub = self._q, self._lb, self._ub
+        nq = NX * self.settings.N
+        q[:nq] = -(X_ref[:-1] @ self.settings.Q).ravel()
+        q[nq : nq + NX] = -(self.Q_e @ X_ref[-1])
+        lb[:NX] = ub[:NX] = -x
+        return q, lb, ub
+
+    def _solve(self, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, str, bool, int, float]:
+        t0 = time.perf_counter()
+        if self._core is not None:
+            self._core.update_data_vec(q=q, l=lb, u=ub)
+            t1 = time.perf_counter()
+            self._core.solve()
+            info, z = self._core.info, self._core.solution.x
+        else:
+            self.solver.update(q=q, l=lb, u=ub)
+            t1 = time.perf_counter()
+            res = self.solver.solve(raise_error=False)
+            info, z = res.info, res.x
+        t2 = time.perf_counter()
+        solved = int(info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
+        self._timing = (t1 - t0, t2 - t1)
+        return np.array(z, dtype=float), str(info.status), solved, int(info.iter), t2 - t0
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s).
+
+        Raises
+        ------
+        ParameterError
+            A malformed state or reference.
+        InfeasibleReferenceError
+            The horizon's reference needs thrust outside the rotors' range.
+        """
+        t_call = time.perf_counter()
+        t = float(t)
+        x = check_state(x, name="x")
+        if self.reference is None:
+            self.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
+        self._fallback.bind(self.reference)
+        times = t + self._offsets
+        X_ref = sample_reference(self.reference, times)
+        if self.settings.check_reference:
+            check_reference(self.reference, self.params, times)
+        q, lb, ub = self._vectors(x, X_ref)
+        self._timing = (0.0, 0.0)
+        try:
+            z, status, success, iterations, solve_s = self._solve(q, lb, ub)
+        except (ValueError, RuntimeError) as exc:  # OSQP refused the data
+            z, status, success, iterations, solve_s = None, f"error: {exc}", False, 0, 0.0
+        self.n_solves += 1
+        fallback = None
+        if success and z is not None and np.isfinite(z).all():
+            qp = self.qp
+            U = qp.omega_h + qp.input_scale * z[qp.input_index]
+            self._fallback.store(U)
+            self._plan_data = (z, U, times, X_ref)
+            cmd = U[0]
+        else:
+            success = False
+            self.n_failures += 1
+            self.n_fallbacks += 1
+            cmd, fallback = self._fallback(t, x)
+            log.info("linear MPC solve at t = %g s: %s; fallback %s", t, status, fallback)
+        cmd_clipped = np.clip(cmd, self._u_lo, self._u_hi)
+        tol = 1e-6 * max(1.0, self.qp.omega_h)
+        saturated = bool(np.any(cmd_clipped <= self._u_lo + tol) or np.any(cmd_clipped >= self._u_hi - tol))
+        update_s, qp_solve_s = self._timing
+        self.last_step = StepRecord(
+            status=status,
+            success=success,
+            iterations=iterations,
+            solve_s=solve_s,
+            fallback=fallback,
+            saturated=saturated,
+            extra={"update_s": update_s, "qp_solve_s": qp_solve_s, "call_s": time.perf_counter() - t_call},
+        )
+        return cmd_clipped
+
+    @property
+    def prediction(self) -> NMPCPrediction | None:
+        """The plan of the last successful solve (``None`` before the first)."""
+        if self._plan_data is None:
+            return None
+        z, U, times, X_ref = self._plan_data
+        X = z[: NX * (self.settings.N + 1)].reshape(self.settings.N + 1, NX)
+        return NMPCPrediction(t=times, X=X, U=U, X_ref=X_ref)

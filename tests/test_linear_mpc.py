@@ -1,0 +1,115 @@
+"""The linear MPC with real OSQP: the discrete LQR as oracle, bounds, tracking, failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadx.errors import ParameterError
+from quadx.linearize import design_lqr
+from quadx.mpc import DEFAULT_Q, LinearMPC, LinearMPCSettings, figure8_reference, hover_reference, point_reference
+from quadx.sim import run_closed_loop, tilt_deg
+
+DT = 0.05
+Q = np.diag(DEFAULT_Q)
+R = 1e-6 * np.eye(4)
+TIGHT = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 100000}
+
+
+def _hover_state(z: float = 1.0) -> np.ndarray:
+    x = np.zeros(12)
+    x[2] = z
+    return x
+
+
+def test_without_active_constraints_the_first_move_is_the_dlqr_move(crazyflie):
+    """DARE terminal cost: the finite-horizon optimum is the infinite-horizon LQR law."""
+    lqr = design_lqr(crazyflie, Q=Q, R=R, dt=DT)
+    settings = LinearMPCSettings(N=20, dt=DT, Q=Q, R=1e-6, **TIGHT)
+    mpc = LinearMPC(crazyflie, hover_reference((0, 0, 1)), settings=settings, fallback=None)
+    np.testing.assert_allclose(mpc.Q_e, lqr.S, rtol=1e-10)
+    e = np.zeros(12)
+    e[[0, 1, 2, 4, 8, 10]] = [0.02, -0.01, 0.01, -0.02, 0.02, 0.1]
+    du = mpc(0.0, _hover_state() + e) - crazyflie.omega_h
+    assert mpc.last_step.success and mpc.last_step.status == "solved"
+    expected = -lqr.K @ e
+    assert np.all(np.abs(expected) < 0.5 * (crazyflie.omega_max - crazyflie.omega_h))  # nothing active
+    np.testing.assert_allclose(du, expected, rtol=1e-5, atol=1e-6 * np.abs(expected).max())
+
+
+def test_with_saturation_active_inputs_stay_in_bounds(crazyflie):
+    ref = point_reference((3.0, -2.0, 3.0))
+    settings = LinearMPCSettings(tilt_max_deg=25.0, polishing=True)
+    mpc = LinearMPC(crazyflie, ref, settings=settings, fallback=None)
+    res = run_closed_loop(crazyflie, mpc, np.zeros(12), 30 * DT, DT, reference=ref)
+    assert mpc.n_fallbacks == 0
+    plan = mpc(0.0, np.zeros(12))
+    U = mpc.prediction.U
+    lo, hi = crazyflie.omega_min, crazyflie.omega_max
+    assert np.all(U >= lo - 1e-3 * hi) and np.all(U <= hi * (1 + 1e-3))
+    assert np.isclose(U, hi, rtol=1e-3).any()  # the rotor limit is active
+    assert np.all(plan >= lo) and np.all(plan <= hi)
+    assert res.metrics["saturation_fraction"] > 0
+    assert np.all(res.U >= lo) and np.all(res.U <= hi)
+    box = settings.tilt_box_rad
+    assert np.abs(mpc.prediction.X[1:, 6:8]).max() <= box * (1 + 1e-2)
+
+
+def test_figure_eight_is_tracked(crazyflie):
+    ref = figure8_reference()
+    mpc = LinearMPC(crazyflie, ref, settings=LinearMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q))
+    res = run_closed_loop(crazyflie, mpc, _hover_state(), 200 * DT, DT, reference=ref)
+    err = res.X[1:, 0:3] - ref.sample(res.t[1:])[:, 0:3]
+    rmse = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    assert rmse < 0.09  # the linear model's price over the NMPC's 0.0691 m
+    assert mpc.n_fallbacks == 0 and res.metrics["fallbacks"] == 0
+    assert tilt_deg(res.X).max() < 40  # the start from rest onto the moving reference
+    assert np.mean([r.iterations for r in res.records]) < 40
+
+
+def test_forced_qp_failure_is_survived_and_counted(crazyflie):
+    ref = figure8_reference()
+    mpc = LinearMPC(crazyflie, ref, settings=LinearMPCSettings(max_iter=1, check_termination=1))
+    res = run_closed_loop(crazyflie, mpc, _hover_state(), 20 * DT, DT, reference=ref)
+    assert len(res.records) == 20 and not res.diverged
+    assert all(not r.success and r.fallback == "lqr" for r in res.records)
+    assert all("maximum iterations" in r.status for r in res.records)
+    assert mpc.n_failures == mpc.n_fallbacks == 20 == res.metrics["fallbacks"]
+
+
+def test_failure_after_success_replays_the_shifted_plan(crazyflie):
+    N = 6
+    mpc = LinearMPC(crazyflie, point_reference((0.5, 0, 1)), settings=LinearMPCSettings(N=N), fallback=None)
+    x = _hover_state()
+    mpc(0.0, x)
+    plan = mpc.prediction.U
+    mpc.solver.update_settings(max_iter=1, check_termination=1, eps_abs=1e-15, eps_rel=1e-15)  # fails from now on
+    used = []
+    for k in range(1, N + 1):
+        u = mpc(k * DT, x)
+        used.append(mpc.last_step.fallback)
+        if k < N:
+            np.testing.assert_allclose(u, np.clip(plan[k], crazyflie.omega_min, crazyflie.omega_max))
+    assert used == ["shifted-plan"] * (N - 1) + ["hover"]
+
+
+def test_qp_is_affine_in_the_parameters(crazyflie):
+    """The matrices exposed for code generation reproduce the controller's QP vectors."""
+    mpc = LinearMPC(crazyflie, figure8_reference(), settings=LinearMPCSettings(tilt_max_deg=20.0))
+    qp = mpc.qp
+    x0, X_ref = _hover_state() + 0.01, figure8_reference().sample(DT * np.arange(21))
+    q, lb, ub = qp.vectors(x0, X_ref)
+    assert q.shape == (qp.n,) and lb.shape == ub.shape == (qp.m,)
+    assert np.all(lb <= ub)
+    for a, b in zip((q, lb, ub), mpc._vectors(x0, X_ref), strict=True):  # the controller's fast path
+        np.testing.assert_allclose(a, b, rtol=1e-14, atol=1e-12)
+    assert qp.P.shape == (qp.n, qp.n) and qp.A.shape == (qp.m, qp.n)
+
+
+def test_bad_settings_are_named():
+    with pytest.raises(ParameterError, match=r"LinearMPCSettings\.N"):
+        LinearMPCSettings(N=0)
+    with pytest.raises(ParameterError, match=r"LinearMPCSettings\.R"):
+        LinearMPCSettings(R=-1.0)
+    with pytest.raises(ParameterError, match="tilt_max_deg"):
+        LinearMPCSettings(tilt_max_deg=90)

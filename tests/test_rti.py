@@ -1,0 +1,114 @@
+"""The real-time-iteration NMPC with real HPIPM: the IPOPT NMPC as oracle, tracking, failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadx.errors import ParameterError
+from quadx.mpc import DEFAULT_Q, NMPC, RTI, NMPCSettings, RTISettings, figure8_reference, point_reference
+from quadx.sim import run_closed_loop
+
+DT = 0.05
+Q = np.diag(DEFAULT_Q)
+SETTINGS = NMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q, tol=1e-10)
+
+
+def _state() -> np.ndarray:
+    x = np.zeros(12)
+    x[[0, 1, 2, 3, 6, 7, 10]] = [0.1, -0.05, 1.05, 0.2, 0.05, -0.08, 0.3]
+    return x
+
+
+@pytest.fixture(scope="module")
+def rti(crazyflie) -> RTI:
+    return RTI(crazyflie, figure8_reference(), settings=SETTINGS, fallback=None)
+
+
+def test_iterated_to_convergence_it_is_the_ipopt_solution(crazyflie, rti):
+    """Gauss-Newton SQP on a fixed state converges to the NLP's KKT point: IPOPT's solution."""
+    ref = figure8_reference()
+    nmpc = NMPC(crazyflie, ref, settings=SETTINGS, fallback=None)
+    t, x = 0.7, _state()
+    nmpc(t, x)
+    assert nmpc.last_step.success
+    rti.reset()
+    plan = rti.solve_sqp(t, x, max_iter=60, tol=1e-10)
+    np.testing.assert_allclose(plan.U, nmpc.prediction.U, rtol=1e-6, atol=1e-4)
+    np.testing.assert_allclose(plan.X, nmpc.prediction.X, atol=1e-7)
+
+
+def test_figure_eight_is_tracked_as_well_as_the_nmpc(crazyflie, rti):
+    """Task B: RMSE within 10 % of the converged IPOPT NMPC's 0.0691 m, no fallbacks."""
+    ref = figure8_reference()
+    x0 = np.zeros(12)
+    x0[2] = 1.0
+    res = run_closed_loop(crazyflie, rti, x0, 200 * DT, DT, reference=ref)
+    err = res.X[1:, 0:3] - ref.sample(res.t[1:])[:, 0:3]
+    rmse = float(np.sqrt(np.mean(np.sum(err**2, axis=1))))
+    assert rmse < 1.1 * 0.0691
+    assert rti.n_fallbacks == 0 and res.metrics["fallbacks"] == 0
+    assert all(r.success and 1 <= r.iterations <= 10 for r in res.records)
+    assert all(r.extra["prepare_s"] > 0 and r.extra["feedback_s"] > 0 for r in res.records)
+
+
+def test_preparation_before_the_state_gives_the_same_step(crazyflie, rti):
+    x = _state()
+    rti.reset()
+    rti(0.0, x)
+    twin = RTI(crazyflie, figure8_reference(), settings=SETTINGS, fallback=None)
+    twin(0.0, x)
+    rti.prepare(DT)  # before the state of t = dt is known
+    np.testing.assert_allclose(rti(DT, x), twin(DT, x), rtol=1e-12)
+
+
+def test_step_function_for_codegen_matches_the_controller(crazyflie, rti):
+    x = _state()
+    rti.reset()
+    u = rti(0.3, x)
+    step = rti.functions.step_function(rti.ocp)
+    w_cold = np.zeros(rti.ocp.n_w)
+    for k in range(SETTINGS.N + 1):
+        w_cold[k * 16 : k * 16 + 12] = x
+    ref = figure8_reference().sample(0.3 + DT * np.arange(SETTINGS.N + 1)).ravel()
+    u0, w_next, _ = step(w_cold, ref, x, 0)
+    np.testing.assert_allclose(np.asarray(w_next).ravel(), rti._buf.w, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(u0).ravel(), u, rtol=1e-9)
+
+
+def test_forced_qp_failure_is_survived_and_counted(crazyflie):
+    ref = figure8_reference()
+    rti = RTI(crazyflie, ref, settings=SETTINGS, rti=RTISettings(qp_max_iter=1))
+    x0 = np.zeros(12)
+    x0[2] = 1.0
+    res = run_closed_loop(crazyflie, rti, x0, 20 * DT, DT, reference=ref)
+    assert len(res.records) == 20 and not res.diverged
+    assert all(not r.success and r.fallback == "lqr" and r.status.startswith("QP failed") for r in res.records)
+    assert rti.n_failures == rti.n_fallbacks == 20 == res.metrics["fallbacks"]
+
+
+def test_failure_after_success_replays_the_shifted_plan(crazyflie):
+    N = 6
+    rti = RTI(crazyflie, point_reference((0.5, 0, 1)), settings=NMPCSettings(N=N), fallback=None)
+    x = np.zeros(12)
+    x[2] = 1.0
+    rti(0.0, x)
+    plan = rti.prediction.U
+    failing = RTI(crazyflie, point_reference((0.5, 0, 1)), settings=NMPCSettings(N=N), rti=RTISettings(qp_max_iter=1))
+    rti.functions, rti._buf = failing.functions, failing._buf  # the same QP, allowed one iteration
+    used = []
+    for k in range(1, N + 1):
+        u = rti(k * DT, x)
+        used.append(rti.last_step.fallback)
+        if k < N:
+            np.testing.assert_allclose(u, np.clip(plan[k], crazyflie.omega_min, crazyflie.omega_max))
+    assert used == ["shifted-plan"] * (N - 1) + ["hover"]
+
+
+def test_bad_arguments_are_named(crazyflie):
+    with pytest.raises(ParameterError, match=r"RTISettings\.qp_solver"):
+        RTISettings(qp_solver="qpoases")
+    with pytest.raises(ParameterError, match=r"RTISettings\.hpipm_mode"):
+        RTISettings(hpipm_mode="fast")
+    with pytest.raises(ParameterError, match="settings must be an NMPCSettings"):
+        RTI(crazyflie, settings=RTISettings())
