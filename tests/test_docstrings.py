@@ -17,6 +17,7 @@ MODULES = [
     "quadx.codegen",
     "quadx.linearize",
     "quadx.mpc",
+    "quadx.campaign",
     "quadx.sim",
     "quadx.viz",
     "quadx.bench",

@@ -18,7 +18,7 @@ __all__ = ["BENCHMARKS", "best_time", "machine_info", "register", "run_benchmark
 BENCHMARKS: dict[str, Callable[..., dict[str, Any]]] = {}
 
 #: Modules whose import registers benchmarks, in run order.
-_MODULES: tuple[str, ...] = ("quadx.bench._sim", "quadx.bench._nmpc", "quadx.bench._fast_mpc")
+_MODULES: tuple[str, ...] = ("quadx.bench._sim", "quadx.bench._nmpc", "quadx.bench._fast_mpc", "quadx.bench._batch")
 
 
 def register(name: str) -> Callable:

@@ -1,0 +1,65 @@
+"""Experiment campaigns: Monte Carlo and parameter sweeps of closed-loop flights, and batch rollouts.
+
+Contract: a campaign spec (TOML, :func:`load_spec`) names a controller and its settings, a
+reference, the flight, the plant's parameter perturbations, initial-state spread and
+disturbances (off by default, so the nominal plant is the seed's model), and sweep axes. The
+controller always keeps the nominal model; only the plant is perturbed. :func:`run_campaign`
+flies the runs as independent tasks (in this process, a process pool, or a Dask cluster) and
+writes each result as it finishes (:class:`ResultStore`), so an interrupted campaign resumes
+where it stopped; :func:`summarize` scores a results folder per sweep value and
+:func:`report_figures` draws it. :func:`simulate_batch` rolls out thousands of vehicles at once
+(open loop or under LQR) through a compiled CasADi ``map`` over the model's ``mapaccum`` rollout.
+
+What it ignores: wind is a force on the centre of mass only; rotor noise is white per sample;
+runs are independent (no shared state between flights other than per-worker caches of the
+nominal controller, which is reset before each flight).
+"""
+
+from quadx.campaign._batch import BatchRollout, batch_rollout_function, simulate_batch
+from quadx.campaign._execute import build_controller, build_reference, execute_run, initial_state
+from quadx.campaign._figures import report_figures
+from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state, wind_step
+from quadx.campaign._report import CampaignReport, summarize
+from quadx.campaign._runner import CampaignRun, run_campaign
+from quadx.campaign._spec import (
+    CONTROLLER_NAMES,
+    PERTURBABLE,
+    REFERENCE_NAMES,
+    CampaignSpec,
+    RunSpec,
+    load_spec,
+    nominal_params,
+    spec_from_dict,
+)
+from quadx.campaign._store import ResultStore, read_index, read_run
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "PERTURBABLE",
+    "REFERENCE_NAMES",
+    "BatchRollout",
+    "CampaignReport",
+    "CampaignRun",
+    "CampaignSpec",
+    "Disturbance",
+    "ResultStore",
+    "RunSpec",
+    "batch_rollout_function",
+    "build_controller",
+    "build_reference",
+    "execute_run",
+    "fly_disturbed",
+    "initial_state",
+    "load_spec",
+    "nominal_params",
+    "perturb_params",
+    "read_index",
+    "read_run",
+    "report_figures",
+    "run_campaign",
+    "simulate_batch",
+    "spec_from_dict",
+    "spread_state",
+    "summarize",
+    "wind_step",
+]

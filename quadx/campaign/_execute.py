@@ -1,0 +1,266 @@
+"""One campaign run, as an independent task: build, fly, score, and never raise.
+
+:func:`execute_run` is what a process-pool worker or a Dask worker calls. It draws the run's
+plant perturbation, initial state and disturbances from ``default_rng([seed, sample])``, builds
+the controller on the *nominal* vehicle (cached per worker process, ``reset()`` before each
+flight), flies it and returns a plain record; an exception becomes a record with
+``status = "error"``, the error and its traceback, so a failing run is reported, not lost.
+
+Controllers (``[controller] name``, options in ``[controller.settings]``):
+
+- ``lqr``: :func:`quadx.linearize.design_lqr` (``max_deviation``, ``Q``, ``R``, ``inputs``)
+  and :class:`quadx.linearize.LQRController` (``max_position_error_m``, ``yaw_scheduling``);
+- ``dlqr``: the same, designed discrete at the simulation's ``dt``;
+- ``nmpc``: :class:`quadx.mpc.NMPC` with :class:`quadx.mpc.NMPCSettings` built from the settings
+  (``dt`` defaults to the simulation's), plus ``fallback`` (``"lqr"`` or ``"none"``);
+- ``open-loop``: :class:`quadx.sim.OpenLoop` (``u``, default hover speeds).
+
+References (``[reference] name`` plus the factory's keyword arguments): the :mod:`quadx.mpc`
+factories ``hover``, ``point``, ``step``, ``circle``, ``figure8``, ``helix``. Without
+``[simulation] x0`` a point or step flight starts at rest at the origin, the others at rest on
+the reference's start.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import socket
+import time
+import traceback
+from collections.abc import Mapping
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state
+from quadx.campaign._spec import RunSpec, nominal_params
+from quadx.errors import ParameterError
+from quadx.names import STATE_INDEX
+from quadx.params import QuadParams
+from quadx.sim import Controller, Reference, run_closed_loop
+
+__all__ = ["build_controller", "build_reference", "execute_run", "initial_state"]
+
+#: Metrics kept in each run's record (those of :func:`quadx.sim.closed_loop_metrics`).
+_METRICS = (
+    "rmse_m",
+    "final_position_error_m",
+    "max_tilt_deg",
+    "saturation_fraction",
+    "settling_time_s",
+    "solve_ms",
+    "mean_iterations",
+    "fallbacks",
+    "failures",
+    "diverged",
+    "duration_s",
+)
+
+
+def build_reference(table: Mapping[str, Any]) -> Reference:
+    """The reference of a spec's ``[reference]`` table (``name`` plus keyword arguments).
+
+    Parameters
+    ----------
+    table : mapping
+        ``{"name": "point", "target": [1, 1, 1]}`` and the like.
+    """
+    from quadx import mpc
+
+    factories = {
+        "hover": mpc.hover_reference,
+        "point": mpc.point_reference,
+        "step": mpc.step_reference,
+        "circle": mpc.circle_reference,
+        "figure8": mpc.figure8_reference,
+        "helix": mpc.helix_reference,
+    }
+    kwargs = {k: v for k, v in table.items() if k != "name"}
+    name = table.get("name", "point")
+    if name not in factories:
+        raise ParameterError(f"campaign spec [reference]: unknown name {name!r}; known: {sorted(factories)}")
+    try:
+        return factories[name](**kwargs)
+    except TypeError as exc:
+        raise ParameterError(f"campaign spec [reference] ({name}): {exc}") from None
+
+
+def initial_state(config: Mapping[str, Any], reference: Reference) -> np.ndarray:
+    """The nominal initial state of a run's config (before the spread), shape (12,).
+
+    Parameters
+    ----------
+    config : mapping
+        The run's spec tables.
+    reference : callable
+        The run's reference.
+    """
+    sim = config["simulation"]
+    if "x0" in sim:
+        return np.asarray(sim["x0"], dtype=float)
+    x0 = np.zeros(12)
+    if config["reference"].get("name", "point") not in ("point", "step"):
+        start = np.asarray(reference(0.0), dtype=float)
+        x0[0:3] = start[0:3]
+        x0[STATE_INDEX["psi"]] = start[STATE_INDEX["psi"]]
+    return x0
+
+
+def _lqr(params: QuadParams, reference: Reference, settings: dict[str, Any], dt: float | None) -> Controller:
+    from quadx.linearize import LQRController, design_lqr
+
+    ctrl_keys = {"max_position_error_m", "yaw_scheduling"}
+    design = {k: v for k, v in settings.items() if k not in ctrl_keys}
+    ctrl = {k: v for k, v in settings.items() if k in ctrl_keys}
+    return LQRController(design_lqr(params, dt=dt, **design), reference=reference, **ctrl)
+
+
+def build_controller(params: QuadParams, reference: Reference, table: Mapping[str, Any], dt: float) -> Controller:
+    """A controller of a spec's ``[controller]`` table, designed on ``params`` (the nominal vehicle).
+
+    Parameters
+    ----------
+    params : QuadParams
+        The controller's (nominal) model.
+    reference : callable
+        ``reference(t) -> x_ref`` (12,).
+    table : mapping
+        ``name`` and ``settings``.
+    dt : float
+        The simulation's sample time, s.
+    """
+    name = table.get("name", "lqr")
+    settings = dict(table.get("settings", {}))
+    try:
+        if name == "lqr":
+            return _lqr(params, reference, settings, None)
+        if name == "dlqr":
+            return _lqr(params, reference, settings, dt)
+        if name == "nmpc":
+            from quadx.mpc import NMPC, NMPCSettings
+
+            fallback = settings.pop("fallback", "lqr")
+            settings.setdefault("dt", dt)
+            return NMPC(
+                params,
+                reference,
+                settings=NMPCSettings(**settings),
+                fallback=None if fallback == "none" else fallback,
+            )
+        if name == "open-loop":
+            from quadx.sim import OpenLoop
+
+            return OpenLoop(params, **settings)
+    except TypeError as exc:
+        raise ParameterError(f"campaign spec [controller.settings] ({name}): {exc}") from None
+    raise ParameterError(f"campaign spec [controller]: unknown name {name!r}")
+
+
+@lru_cache(maxsize=8)
+def _cached_case(key: str) -> tuple[QuadParams, Reference, Controller]:
+    config = json.loads(key)
+    nominal = nominal_params(config["vehicle"])
+    reference = build_reference(config["reference"])
+    controller = build_controller(nominal, reference, config["controller"], config["simulation"]["dt"])
+    return nominal, reference, controller
+
+
+def _jsonable(obj: Any) -> Any:
+    from quadx.cli._common import to_jsonable
+
+    return to_jsonable(obj)
+
+
+def execute_run(run: RunSpec, *, keep_trajectory: bool | None = None) -> dict[str, Any]:
+    """Fly one run and return its record; never raises.
+
+    Parameters
+    ----------
+    run : RunSpec
+        The run (its ``config`` holds everything needed).
+    keep_trajectory : bool, optional
+        Return the arrays ``t``, ``X``, ``U``, ``X_ref``, ``solve_s`` under ``"arrays"``; default
+        the spec's ``save_trajectories``.
+
+    Returns
+    -------
+    dict
+        ``run_id``, ``point``, ``sample``, ``sweep``, ``status`` (``"ok"``, ``"diverged"`` or
+        ``"error"``), ``error`` and ``traceback`` (``None`` unless it raised), ``metrics`` (the
+        closed-loop metrics plus ``converged``), ``plant`` (the drawn parameter factors),
+        ``x0``, ``wall_s``, ``host``, ``pid``, and ``arrays`` when kept.
+    """
+    t0 = time.perf_counter()
+    config = run.config
+    if keep_trajectory is None:
+        keep_trajectory = bool(config["campaign"].get("save_trajectories", False))
+    record: dict[str, Any] = {
+        "run_id": run.run_id,
+        "point": run.point,
+        "sample": run.sample,
+        "sweep": run.sweep,
+        "status": "error",
+        "error": None,
+        "traceback": None,
+        "metrics": {},
+        "plant": {},
+        "x0": None,
+        "host": socket.gethostname(),
+        "pid": os.getpid(),
+    }
+    try:
+        key = json.dumps({k: config[k] for k in ("vehicle", "controller", "reference", "simulation")}, sort_keys=True)
+        nominal, reference, controller = _cached_case(key)
+        sim = config["simulation"]
+        rng = np.random.default_rng([run.seed, run.sample])
+        plant, factors = perturb_params(nominal, config["perturbation"], rng)
+        record["plant"] = factors
+        x0 = spread_state(initial_state(config, reference), config["initial_state"], rng)
+        record["x0"] = x0.tolist()
+        disturbance = Disturbance.from_mapping(config["disturbance"])
+        dt, steps = float(sim["dt"]), int(sim["steps"])
+        if disturbance.active:
+            res = fly_disturbed(
+                plant,
+                controller,
+                x0,
+                steps,
+                dt,
+                reference=reference,
+                disturbance=disturbance,
+                rng=rng,
+                plant_method=sim["plant"],
+                substeps=sim["substeps"],
+            )
+        else:
+            res = run_closed_loop(
+                plant,
+                controller,
+                x0,
+                steps * dt,
+                dt,
+                reference=reference,
+                plant_method=sim["plant"],
+                substeps=sim["substeps"],
+            )
+        metrics = {k: res.metrics[k] for k in _METRICS}
+        metrics["converged"] = res.converged()
+        record["metrics"] = _jsonable(metrics)
+        record["status"] = "diverged" if res.diverged else "ok"
+        if res.message:
+            record["message"] = res.message
+        if keep_trajectory:
+            record["arrays"] = {
+                "t": res.t,
+                "X": res.X,
+                "U": res.U,
+                "X_ref": res.X_ref,
+                "solve_s": np.array([r.solve_s for r in res.records]),
+            }
+    except Exception as exc:  # a run that raises is a result, not a crash
+        record["error"] = f"{type(exc).__name__}: {exc}"
+        record["traceback"] = traceback.format_exc()
+    record["wall_s"] = time.perf_counter() - t0
+    return record

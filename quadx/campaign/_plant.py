@@ -1,0 +1,270 @@
+"""The campaign's plant: perturbed parameters, a spread initial state, wind and rotor-speed noise.
+
+The controller keeps the nominal model; only the plant is changed here. With no disturbance the
+run is flown by :func:`quadx.sim.run_closed_loop` on the perturbed parameters, exactly as
+``quadx simulate`` would. With wind or rotor noise the plant's step is the model's own
+integrator step composed over an augmented right-hand side
+
+    xdot = f(x, u, p) + [0, 0, 0, F_wind / m, 0, ..., 0]
+
+(``f`` is :attr:`quadx.model.QuadModel.f`; ``F_wind`` is an inertial force in N, held over each
+sample) and the rotors turn at ``clip(u + noise, omega_min, omega_max)`` instead of the command
+``u``. The gust is a first-order Gauss-Markov process per axis, w_{k+1} = a w_k +
+sqrt(1 - a^2) sigma e_k with a = exp(-dt / tau), started from its stationary law.
+
+What it ignores: wind acts as a force on the centre of mass only (no drag model, no torque, no
+effect on rotor thrust); rotor noise is white per sample (no motor dynamics).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from quadx.model import THETA_LIMIT, Method, build_model, check_state, make_step
+from quadx.names import NP, NU, NX, PARAM_INDEX, STATE_INDEX
+from quadx.params import QuadParams
+from quadx.sim import ClosedLoopResult, Controller, StepRecord, closed_loop_metrics
+
+__all__ = ["Disturbance", "fly_disturbed", "perturb_params", "spread_state", "wind_step"]
+
+_IM = PARAM_INDEX["m"]
+_ITHETA = STATE_INDEX["theta"]
+
+
+def _draw(rng: np.random.Generator, size: float, distribution: str, n: int = 1) -> np.ndarray:
+    if distribution == "normal":
+        return size * rng.standard_normal(n)
+    return size * rng.uniform(-1.0, 1.0, n)
+
+
+def perturb_params(
+    params: QuadParams, perturbation: Mapping[str, Any], rng: np.random.Generator
+) -> tuple[QuadParams, dict[str, float]]:
+    """The plant's parameters: each listed field scaled by (1 + d), d drawn from ``rng``.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The nominal vehicle.
+    perturbation : mapping
+        ``distribution`` (``"uniform"``: d in [-s, s]; ``"normal"``: d ~ N(0, s^2)) and relative
+        sizes ``s`` by field name (e.g. ``{"m": 0.2, "c_T": 0.1}``); fields are drawn in
+        :data:`quadx.campaign.PERTURBABLE` order.
+    rng : numpy.random.Generator
+        The run's generator.
+
+    Returns
+    -------
+    tuple
+        The perturbed :class:`QuadParams` (validated again, so a non-positive draw raises) and
+        the factors ``1 + d`` by field.
+    """
+    from quadx.campaign._spec import PERTURBABLE
+
+    dist = perturbation.get("distribution", "uniform")
+    factors = {}
+    for name in PERTURBABLE:
+        size = float(perturbation.get(name, 0.0))
+        if size > 0:
+            factors[name] = 1.0 + float(_draw(rng, size, dist)[0])
+    plant = params.with_(**{k: getattr(params, k) * f for k, f in factors.items()}) if factors else params
+    return plant, factors
+
+
+def spread_state(x0, spread: Mapping[str, float], rng: np.random.Generator) -> np.ndarray:
+    """``x0`` plus uniform offsets: position +-``position_m`` (m), velocity +-``velocity_m_s``
+    (m/s), Euler angles +-``angles_deg`` (deg), body rates +-``rates_rad_s`` (rad/s) per component.
+
+    Parameters
+    ----------
+    x0 : array_like, shape (12,)
+        The nominal initial state.
+    spread : mapping
+        Half-widths by name (missing ones are 0).
+    rng : numpy.random.Generator
+        The run's generator (12 uniform draws are always taken, so later draws do not depend on
+        which spreads are set).
+    """
+    x = np.array(x0, dtype=float)
+    half = np.repeat(
+        [
+            spread.get("position_m", 0.0),
+            spread.get("velocity_m_s", 0.0),
+            math.radians(spread.get("angles_deg", 0.0)),
+            spread.get("rates_rad_s", 0.0),
+        ],
+        3,
+    )
+    return x + half * rng.uniform(-1.0, 1.0, NX)
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Plant-side disturbances, all off by default.
+
+    Attributes
+    ----------
+    wind_force_N : tuple of float
+        Constant inertial force on the centre of mass [F_x, F_y, F_z], N.
+    gust_std_N : float
+        Standard deviation of the gust force per axis, N (0: no gust).
+    gust_time_constant_s : float
+        Correlation time of the gust, s.
+    rotor_noise_std_rad_s : float
+        Standard deviation of white noise added to each rotor's commanded speed, rad/s.
+    """
+
+    wind_force_N: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    gust_std_N: float = 0.0
+    gust_time_constant_s: float = 1.0
+    rotor_noise_std_rad_s: float = 0.0
+
+    @classmethod
+    def from_mapping(cls, table: Mapping[str, Any]) -> Disturbance:
+        """From a spec's ``[disturbance]`` table."""
+        return cls(
+            wind_force_N=tuple(float(v) for v in table.get("wind_force_N", (0.0, 0.0, 0.0))),
+            gust_std_N=float(table.get("gust_std_N", 0.0)),
+            gust_time_constant_s=float(table.get("gust_time_constant_s", 1.0)),
+            rotor_noise_std_rad_s=float(table.get("rotor_noise_std_rad_s", 0.0)),
+        )
+
+    @property
+    def active(self) -> bool:
+        """Whether any disturbance is on."""
+        return any(self.wind_force_N) or self.gust_std_N > 0 or self.rotor_noise_std_rad_s > 0
+
+    def wind_sequence(self, n: int, dt: float, rng: np.random.Generator) -> np.ndarray:
+        """Wind force held over each of ``n`` samples of ``dt`` s, shape (n, 3), N."""
+        F = np.tile(np.asarray(self.wind_force_N, dtype=float), (n, 1))
+        if self.gust_std_N > 0:
+            a = math.exp(-dt / self.gust_time_constant_s)
+            e = rng.standard_normal((n, 3))
+            w = np.empty((n, 3))
+            w[0] = self.gust_std_N * e[0]
+            b = math.sqrt(1.0 - a * a) * self.gust_std_N
+            for k in range(1, n):
+                w[k] = a * w[k - 1] + b * e[k]
+            F += w
+        return F
+
+
+@lru_cache(maxsize=16)
+def _wind_rhs(f: ca.Function) -> ca.Function:
+    x = ca.SX.sym("x", NX)
+    u = ca.SX.sym("u", NU)
+    pw = ca.SX.sym("p", NP + 3)  # [p; F_wind]
+    p = pw[0:NP]
+    push = ca.vertcat(ca.SX.zeros(3), pw[NP : NP + 3] / p[_IM], ca.SX.zeros(6))
+    return ca.Function("f_wind", [x, u, pw], [f(x, u, p) + push], ["x", "u", "p"], ["xdot"])
+
+
+@lru_cache(maxsize=32)
+def wind_step(params: QuadParams, dt: float, method: Method = "rk4", substeps: int = 1) -> ca.Function:
+    """The plant's ``step(x, u, F_wind) -> x_next`` over ``dt`` (s) with an external force (N).
+
+    The model's integrator step (:func:`quadx.model.make_step`) of ``f(x, u, p)`` plus the force
+    over the mass, with ``params`` folded in.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The plant's parameters.
+    dt : float
+        Sample time, s.
+    method : {"rk4", "euler", "cvodes"}
+        Integrator.
+    substeps : int
+        Integrator steps per sample.
+    """
+    step = make_step(_wind_rhs(build_model(params).f), dt, method, substeps)
+    x = ca.SX.sym("x", NX) if not step.is_a("MXFunction") else ca.MX.sym("x", NX)
+    sym = type(x)
+    u, F = sym.sym("u", NU), sym.sym("F_wind", 3)
+    x_next = step(x, u, ca.vertcat(params.as_vector(), F))
+    return ca.Function("plant_wind", [x, u, F], [x_next], ["x", "u", "F_wind"], ["x_next"])
+
+
+def fly_disturbed(
+    params: QuadParams,
+    controller: Controller,
+    x0,
+    n_steps: int,
+    dt: float,
+    *,
+    reference: Callable[[float], np.ndarray],
+    disturbance: Disturbance,
+    rng: np.random.Generator,
+    plant_method: Method = "rk4",
+    substeps: int = 1,
+) -> ClosedLoopResult:
+    """Fly ``controller`` on the disturbed plant for ``n_steps`` samples of ``dt`` s.
+
+    The same loop as :func:`quadx.sim.run_closed_loop` (the controller sees the true state,
+    its command is held over the sample) with wind and rotor noise on the plant side; ``U``
+    logs the commands, the metrics are :func:`quadx.sim.closed_loop_metrics`.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The plant's parameters.
+    controller : Controller
+        ``u = controller(t, x)``.
+    x0 : array_like, shape (12,)
+        Initial state.
+    n_steps : int
+        Number of samples.
+    dt : float
+        Sample time, s.
+    reference : callable
+        ``reference(t) -> x_ref`` (12,), for the log and the metrics.
+    disturbance : Disturbance
+        Wind and rotor noise.
+    rng : numpy.random.Generator
+        Draws the gust and the rotor noise.
+    plant_method : {"rk4", "euler", "cvodes"}
+        Integrator.
+    substeps : int
+        Integrator steps per sample.
+    """
+    x = check_state(x0)
+    step = wind_step(params, float(dt), plant_method, substeps)
+    wind = disturbance.wind_sequence(n_steps, dt, rng)
+    noise = disturbance.rotor_noise_std_rad_s * rng.standard_normal((n_steps, NU))
+    lo, hi = params.omega_min, params.omega_max
+    t = np.arange(n_steps + 1) * dt
+    X, U, X_ref = np.empty((n_steps + 1, NX)), np.empty((n_steps, NU)), np.empty((n_steps + 1, NX))
+    X[0] = x
+    records: list[StepRecord] = []
+    controller.reset()
+    diverged, message, k_end = False, "", n_steps
+    for k in range(n_steps):
+        X_ref[k] = reference(float(t[k]))
+        u = np.asarray(controller(float(t[k]), X[k].copy()), dtype=float)
+        if u.shape != (NU,) or not np.isfinite(u).all():
+            raise ValueError(f"controller returned {u!r} at step {k} (t = {t[k]:g} s): need 4 finite rotor speeds")
+        U[k] = u
+        rec = getattr(controller, "last_step", None)
+        records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
+        x_next = np.asarray(step(X[k], np.clip(u + noise[k], lo, hi), wind[k]), dtype=float).ravel()
+        if not np.isfinite(x_next).all() or abs(x_next[_ITHETA]) >= THETA_LIMIT:
+            diverged, k_end = True, k
+            message = f"plant left the model's domain at t = {t[k + 1]:g} s"
+            break
+        X[k + 1] = x_next
+    if diverged:
+        t, X, U, X_ref, records = t[: k_end + 1], X[: k_end + 1], U[:k_end], X_ref[: k_end + 1], records[:k_end]
+    X_ref[-1] = reference(float(t[-1]))
+    result = ClosedLoopResult(
+        t=t, X=X, U=U, X_ref=X_ref, records=records, dt=dt, params=params, diverged=diverged, message=message
+    )
+    result.metrics = closed_loop_metrics(result)
+    return result

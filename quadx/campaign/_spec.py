@@ -1,0 +1,376 @@
+"""The campaign spec: what to fly, how the plant is perturbed, which settings are swept.
+
+A spec is a TOML file (see ``examples/campaigns/``) read by :func:`load_spec` into a frozen
+:class:`CampaignSpec`; :meth:`CampaignSpec.runs` expands it into independent :class:`RunSpec`
+tasks (sweep points x Monte Carlo samples). Only plain data (dicts, lists, numbers) travels to the
+workers, so any process or Dask worker can execute a run from its :class:`RunSpec` alone.
+
+Sample ``i`` draws its plant perturbation, initial-state spread and disturbance noise from
+``numpy.random.default_rng([seed, i])`` whatever the sweep point, so every sweep value is flown on
+the same perturbed vehicles (common random numbers), and any run can be repeated on its own.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from quadx.errors import ParameterError
+from quadx.params import QuadParams
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "PERTURBABLE",
+    "REFERENCE_NAMES",
+    "CampaignSpec",
+    "RunSpec",
+    "load_spec",
+    "nominal_params",
+    "spec_from_dict",
+]
+
+#: Controllers a campaign can fly (see :mod:`quadx.campaign._execute`).
+CONTROLLER_NAMES: tuple[str, ...] = ("lqr", "dlqr", "nmpc", "open-loop")
+#: References (the :mod:`quadx.mpc` factories of the same names).
+REFERENCE_NAMES: tuple[str, ...] = ("hover", "point", "step", "circle", "figure8", "helix")
+#: QuadParams fields that ``[perturbation]`` may scale.
+PERTURBABLE: tuple[str, ...] = ("m", "I_x", "I_y", "I_z", "l_x", "l_y", "c_T", "c_RD")
+
+_TABLES = {
+    "campaign": {"name", "description", "seed", "samples", "save_trajectories"},
+    "vehicle": {"preset", "params"},
+    "controller": {"name", "settings"},
+    "reference": None,  # name + the factory's keyword arguments
+    "simulation": {"dt", "steps", "duration", "plant", "substeps", "x0"},
+    "perturbation": {"distribution", *PERTURBABLE},
+    "initial_state": {"position_m", "velocity_m_s", "angles_deg", "rates_rad_s"},
+    "disturbance": {"wind_force_N", "gust_std_N", "gust_time_constant_s", "rotor_noise_std_rad_s"},
+    "sweep": None,  # dotted path -> list of values
+}
+
+
+def _err(where: str, msg: str) -> ParameterError:
+    return ParameterError(f"campaign spec [{where}]: {msg}")
+
+
+def _number(table: Mapping[str, Any], key: str, where: str, default: float, *, lo: float = 0.0) -> float:
+    value = table.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value < lo:
+        raise _err(where, f"{key} must be a finite number >= {lo:g}, got {value!r}")
+    return float(value)
+
+
+def _vector(table: Mapping[str, Any], key: str, where: str, n: int, default: list[float]) -> list[float]:
+    value = table.get(key, default)
+    ok = isinstance(value, list) and len(value) == n
+    ok = ok and all(not isinstance(v, bool) and isinstance(v, (int, float)) and math.isfinite(v) for v in value)
+    if not ok:
+        raise _err(where, f"{key} must be a list of {n} finite numbers, got {value!r}")
+    return [float(v) for v in value]
+
+
+def _set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    parts = path.split(".")
+    node = data
+    for part in parts[:-1]:
+        node = node.setdefault(part, {})
+        if not isinstance(node, dict):
+            raise _err("sweep", f"{path!r} does not name a table entry")
+    node[parts[-1]] = value
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One run of a campaign: a sweep point and a Monte Carlo sample.
+
+    Attributes
+    ----------
+    run_id : str
+        ``"<point>-<sample>"``, zero-padded, unique in the campaign (the results file's key).
+    point : int
+        Index of the sweep point (0 without sweep axes).
+    sample : int
+        Monte Carlo sample index; seeds the run's random draws with ``[seed, sample]``.
+    sweep : dict
+        The sweep values of this point, by dotted path (e.g. ``{"controller.settings.N": 20}``).
+    config : dict
+        The complete spec of this run (the spec's tables with the sweep values applied).
+    seed : int
+        The campaign seed.
+    """
+
+    run_id: str
+    point: int
+    sample: int
+    sweep: dict[str, Any]
+    config: dict[str, Any]
+    seed: int
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """A validated campaign: the spec's tables as plain data, plus the sweep grid.
+
+    Attributes
+    ----------
+    data : dict
+        The spec's tables (``campaign``, ``vehicle``, ``controller``, ``reference``,
+        ``simulation``, ``perturbation``, ``initial_state``, ``disturbance``, ``sweep``).
+    name : str
+        Campaign name.
+    seed : int
+        Seed of every random draw (see the module docstring).
+    samples : int
+        Monte Carlo samples per sweep point.
+    sweep_axes : tuple of str
+        Dotted paths of the swept entries, in spec order.
+    sweep_values : tuple of tuple
+        The values of each axis; the grid is their Cartesian product.
+    save_trajectories : bool
+        Store each run's t, X, U, X_ref in its npz file.
+    """
+
+    data: dict[str, Any]
+    name: str
+    seed: int
+    samples: int
+    sweep_axes: tuple[str, ...] = ()
+    sweep_values: tuple[tuple[Any, ...], ...] = ()
+    save_trajectories: bool = False
+    _points: tuple[dict[str, Any], ...] = field(default=(), repr=False)
+
+    @property
+    def points(self) -> tuple[dict[str, Any], ...]:
+        """The sweep points (each a dict dotted path -> value), in grid order."""
+        return self._points
+
+    @property
+    def n_runs(self) -> int:
+        """Number of runs: sweep points x samples."""
+        return len(self._points) * self.samples
+
+    def digest(self) -> str:
+        """A hash of the spec's content: a results folder belongs to one spec."""
+        return hashlib.sha256(json.dumps(self.data, sort_keys=True).encode()).hexdigest()[:16]
+
+    def runs(self) -> list[RunSpec]:
+        """Every run, ordered by sweep point then sample."""
+        width_p = max(3, len(str(len(self._points) - 1)))
+        width_s = max(4, len(str(self.samples - 1)))
+        out = []
+        base = {k: v for k, v in self.data.items() if k != "sweep"}
+        for ip, point in enumerate(self._points):
+            config = copy.deepcopy(base)
+            for path, value in point.items():
+                _set_path(config, path, value)
+            for s in range(self.samples):
+                out.append(
+                    RunSpec(
+                        run_id=f"{ip:0{width_p}d}-{s:0{width_s}d}",
+                        point=ip,
+                        sample=s,
+                        sweep=dict(point),
+                        config=copy.deepcopy(config),
+                        seed=self.seed,
+                    )
+                )
+        return out
+
+
+def _check_tables(data: Mapping[str, Any]) -> None:
+    unknown = set(data) - set(_TABLES)
+    if unknown:
+        raise ParameterError(f"campaign spec: unknown tables {sorted(unknown)}; known: {sorted(_TABLES)}")
+    for name, keys in _TABLES.items():
+        table = data.get(name, {})
+        if not isinstance(table, Mapping):
+            raise ParameterError(f"campaign spec: [{name}] must be a table")
+        if keys is not None:
+            bad = set(table) - keys
+            if bad:
+                raise _err(name, f"unknown keys {sorted(bad)}; known: {sorted(keys)}")
+
+
+def _check_vehicle(data: Mapping[str, Any], base_dir: Path | None) -> dict[str, Any]:
+    vehicle = dict(data.get("vehicle", {}))
+    if "preset" in vehicle and "params" in vehicle:
+        raise _err("vehicle", "give preset or params, not both")
+    if "params" in vehicle:
+        path = Path(vehicle["params"])
+        if not path.is_absolute() and base_dir is not None:
+            path = base_dir / path
+        vehicle = {"params_toml": path.read_text(encoding="utf-8")} if path.is_file() else vehicle
+        if "params_toml" not in vehicle:
+            raise _err("vehicle", f"params file not found: {path}")
+    else:
+        vehicle.setdefault("preset", "crazyflie")
+    nominal_params(vehicle)  # validates
+    return vehicle
+
+
+def nominal_params(vehicle: Mapping[str, Any]) -> QuadParams:
+    """The nominal vehicle of a spec's ``[vehicle]`` table (a preset, or inlined TOML)."""
+    if "params_toml" in vehicle:
+        data = tomllib.loads(vehicle["params_toml"])
+        return QuadParams._from_toml_dict(data, origin="campaign spec [vehicle] params")
+    return QuadParams.preset(vehicle.get("preset", "crazyflie"))
+
+
+def _check_simulation(data: Mapping[str, Any]) -> dict[str, Any]:
+    sim = dict(data.get("simulation", {}))
+    dt = _number(sim, "dt", "simulation", 0.05)
+    if dt <= 0:
+        raise _err("simulation", f"dt must be positive, got {dt!r}")
+    if "steps" in sim and "duration" in sim:
+        raise _err("simulation", "give steps or duration, not both")
+    if "duration" in sim:
+        steps = round(_number(sim, "duration", "simulation", 0.0) / dt)
+    else:
+        steps = sim.get("steps", 60)
+    if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
+        raise _err("simulation", f"steps must be a positive integer (or duration >= dt), got {steps!r}")
+    plant = sim.get("plant", "rk4")
+    if plant not in ("rk4", "euler", "cvodes"):
+        raise _err("simulation", f"plant must be 'rk4', 'euler' or 'cvodes', got {plant!r}")
+    substeps = sim.get("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
+        raise _err("simulation", f"substeps must be a positive integer, got {substeps!r}")
+    out = {"dt": dt, "steps": steps, "plant": plant, "substeps": substeps}
+    if "x0" in sim:
+        out["x0"] = _vector(sim, "x0", "simulation", 12, [0.0] * 12)
+    return out
+
+
+def _check_random_tables(data: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    pert = dict(data.get("perturbation", {}))
+    dist = pert.pop("distribution", "uniform")
+    if dist not in ("uniform", "normal"):
+        raise _err("perturbation", f"distribution must be 'uniform' or 'normal', got {dist!r}")
+    pert = {k: _number(pert, k, "perturbation", 0.0) for k in pert}
+    init = {k: _number(data.get("initial_state", {}), k, "initial_state", 0.0) for k in _TABLES["initial_state"]}
+    dist_t = data.get("disturbance", {})
+    disturbance = {
+        "wind_force_N": _vector(dist_t, "wind_force_N", "disturbance", 3, [0.0, 0.0, 0.0]),
+        "gust_std_N": _number(dist_t, "gust_std_N", "disturbance", 0.0),
+        "gust_time_constant_s": _number(dist_t, "gust_time_constant_s", "disturbance", 1.0),
+        "rotor_noise_std_rad_s": _number(dist_t, "rotor_noise_std_rad_s", "disturbance", 0.0),
+    }
+    if disturbance["gust_time_constant_s"] <= 0:
+        raise _err("disturbance", "gust_time_constant_s must be positive")
+    return {"perturbation": {"distribution": dist, **pert}, "initial_state": init, "disturbance": disturbance}
+
+
+def _check_sweep(data: Mapping[str, Any]) -> tuple[tuple[str, ...], tuple[tuple[Any, ...], ...]]:
+    sweep = data.get("sweep", {})
+    axes, values = [], []
+    for path, vals in _flatten(sweep):
+        if path.split(".")[0] not in _TABLES or path.startswith(("sweep", "campaign")):
+            raise _err("sweep", f"{path!r} must name an entry of [vehicle], [controller], [reference], ...")
+        if not isinstance(vals, list) or not vals:
+            raise _err("sweep", f"{path} must be a non-empty list of values, got {vals!r}")
+        axes.append(path)
+        values.append(tuple(vals))
+    return tuple(axes), tuple(values)
+
+
+def _flatten(table: Mapping[str, Any], prefix: str = "") -> list[tuple[str, Any]]:
+    out = []
+    for key, value in table.items():
+        path = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.extend(_flatten(value, path + "."))
+        else:
+            out.append((path, value))
+    return out
+
+
+def spec_from_dict(data: Mapping[str, Any], *, base_dir: Path | None = None) -> CampaignSpec:
+    """Validate a spec given as a dict (the parsed TOML) into a :class:`CampaignSpec`.
+
+    Parameters
+    ----------
+    data : mapping
+        The spec's tables.
+    base_dir : pathlib.Path, optional
+        Folder against which a relative ``[vehicle] params`` path is resolved.
+
+    Raises
+    ------
+    ParameterError
+        An unknown table or key, or a bad value; the message names it.
+    """
+    _check_tables(data)
+    camp = dict(data.get("campaign", {}))
+    seed = camp.get("seed", 0)
+    samples = camp.get("samples", 1)
+    for key, value, lo in (("seed", seed, 0), ("samples", samples, 1)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+            raise _err("campaign", f"{key} must be an integer >= {lo}, got {value!r}")
+    save = camp.get("save_trajectories", False)
+    if not isinstance(save, bool):
+        raise _err("campaign", f"save_trajectories must be true or false, got {save!r}")
+    controller = dict(data.get("controller", {}))
+    controller.setdefault("name", "lqr")
+    if controller["name"] not in CONTROLLER_NAMES:
+        raise _err("controller", f"name must be one of {CONTROLLER_NAMES}, got {controller['name']!r}")
+    if not isinstance(controller.setdefault("settings", {}), Mapping):
+        raise _err("controller", "settings must be a table")
+    reference = dict(data.get("reference", {}))
+    reference.setdefault("name", "point")
+    if reference["name"] not in REFERENCE_NAMES:
+        raise _err("reference", f"name must be one of {REFERENCE_NAMES}, got {reference['name']!r}")
+    clean = {
+        "campaign": {"name": str(camp.get("name", "campaign")), "seed": seed, "samples": samples},
+        "vehicle": _check_vehicle(data, base_dir),
+        "controller": controller,
+        "reference": reference,
+        "simulation": _check_simulation(data),
+        **_check_random_tables(data),
+    }
+    if "description" in camp:
+        clean["campaign"]["description"] = str(camp["description"])
+    clean["campaign"]["save_trajectories"] = save
+    axes, values = _check_sweep(data)
+    clean["sweep"] = dict(zip(axes, [list(v) for v in values], strict=True))
+    points = tuple(dict(zip(axes, combo, strict=True)) for combo in itertools.product(*values))
+    return CampaignSpec(
+        data=clean,
+        name=clean["campaign"]["name"],
+        seed=seed,
+        samples=samples,
+        sweep_axes=axes,
+        sweep_values=values,
+        save_trajectories=save,
+        _points=points or ({},),
+    )
+
+
+def load_spec(path: str | Path) -> CampaignSpec:
+    """Read and validate a campaign spec TOML file.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The spec file.
+
+    Raises
+    ------
+    ParameterError
+        Missing file, invalid TOML, or a bad entry (named).
+    """
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise ParameterError(f"campaign spec not found: {path}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError(f"campaign spec {path} is not valid TOML: {exc}") from None
+    return spec_from_dict(data, base_dir=path.parent)

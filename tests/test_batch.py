@@ -1,0 +1,75 @@
+"""Batch rollouts equal the sequential simulation of each vehicle."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from quadx.campaign import simulate_batch
+from quadx.errors import ParameterError
+from quadx.linearize import LQRController, design_lqr
+from quadx.model import simulate
+from quadx.sim import run_closed_loop
+
+M, N, DT = 6, 50, 0.01
+
+
+def _inputs(params, rng):
+    x0 = np.zeros((M, 12))
+    x0[:, 0:3] = rng.uniform(-0.5, 0.5, (M, 3))
+    x0[:, 6:8] = rng.uniform(-0.2, 0.2, (M, 2))
+    U = params.omega_h + rng.uniform(-20.0, 20.0, (M, N, 4))
+    return x0, U
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_batch_open_loop_equals_simulate(crazyflie, threads):
+    rng = np.random.default_rng(0)
+    x0, U = _inputs(crazyflie, rng)
+    res = simulate_batch(crazyflie, x0, U, DT, threads=threads)
+    assert res.X.shape == (M, N + 1, 12) and not res.diverged.any()
+    for i in range(M):
+        np.testing.assert_array_equal(res.X[i], simulate(crazyflie, x0[i], U[i], DT, compiled=True))
+
+
+def test_batch_per_vehicle_params_equals_simulate(crazyflie):
+    rng = np.random.default_rng(1)
+    x0, U = _inputs(crazyflie, rng)
+    plist = [crazyflie.with_(m=crazyflie.m * f, c_T=crazyflie.c_T * g) for f, g in rng.uniform(0.9, 1.1, (M, 2))]
+    res = simulate_batch(plist, x0, U, DT, threads=2)
+    for i in range(M):
+        np.testing.assert_allclose(res.X[i], simulate(plist[i], x0[i], U[i], DT), rtol=1e-12, atol=1e-12)
+
+
+def test_batch_shared_inputs_and_vm_path(crazyflie):
+    rng = np.random.default_rng(2)
+    x0, U = _inputs(crazyflie, rng)
+    res = simulate_batch(crazyflie, x0, U[0], DT, compiled=False)
+    for i in range(M):
+        np.testing.assert_allclose(res.X[i], simulate(crazyflie, x0[i], U[0], DT), rtol=1e-13, atol=1e-13)
+
+
+def test_batch_lqr_equals_closed_loop_runner(crazyflie):
+    rng = np.random.default_rng(3)
+    x0, _ = _inputs(crazyflie, rng)
+    ctrl = LQRController(design_lqr(crazyflie))
+    targets = np.zeros((M, 12))
+    targets[:, 0:3] = rng.uniform(-1.0, 1.0, (M, 3))
+    res = simulate_batch(crazyflie, x0, dt=DT, n_steps=N, controller=ctrl, x_ref=targets)
+    assert res.U.shape == (M, N, 4)
+    for i in range(M):
+        one = run_closed_loop(crazyflie, LQRController(design_lqr(crazyflie), reference=targets[i]), x0[i], N * DT, DT)
+        np.testing.assert_allclose(res.U[i], one.U, rtol=1e-10, atol=1e-8)
+        np.testing.assert_allclose(res.X[i], one.X, rtol=1e-10, atol=1e-12)
+
+
+def test_batch_rejects_bad_input(crazyflie):
+    x0 = np.zeros((2, 12))
+    with pytest.raises(ParameterError, match="u"):
+        simulate_batch(crazyflie, x0, np.full((2, 5, 4), crazyflie.omega_max * 2), DT)
+    with pytest.raises(ParameterError, match="x0"):
+        simulate_batch(crazyflie, np.zeros((2, 11)), np.full((5, 4), crazyflie.omega_h), DT)
+    bad = x0.copy()
+    bad[1, 7] = 1.6
+    with pytest.raises(ParameterError, match=r"x0\[1\]"):
+        simulate_batch(crazyflie, bad, np.full((5, 4), crazyflie.omega_h), DT)

@@ -1,0 +1,211 @@
+"""Campaigns: same results on every backend, resumable after a kill, failures recorded."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from quadx.campaign import (
+    execute_run,
+    load_spec,
+    read_index,
+    read_run,
+    run_campaign,
+    spec_from_dict,
+    summarize,
+)
+from quadx.cli import main
+from quadx.errors import ParameterError
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples" / "campaigns"
+
+
+def _spec(**over):
+    data = {
+        "campaign": {"name": "small", "seed": 7, "samples": 4, "save_trajectories": True},
+        "controller": {"name": "lqr"},
+        "reference": {"name": "point", "target": [1.0, 1.0, 1.0]},
+        "simulation": {"dt": 0.05, "steps": 30},
+        "perturbation": {"m": 0.2, "I_x": 0.2, "I_y": 0.2, "I_z": 0.2, "c_T": 0.1},
+        "initial_state": {"position_m": 0.05, "angles_deg": 2.0},
+        "disturbance": {"gust_std_N": 0.02, "rotor_noise_std_rad_s": 5.0},
+        "sweep": {"controller.settings.max_position_error_m": [0.5, 2.0]},
+    }
+    data.update(over)
+    return spec_from_dict(data)
+
+
+def _comparable(directory: Path) -> dict:
+    out = {}
+    for rec in read_index(directory):
+        m = {k: v for k, v in rec["metrics"].items() if k != "solve_ms"}
+        arrays = read_run(directory, rec["run_id"])["arrays"]
+        out[rec["run_id"]] = (rec["status"], m, rec["plant"], rec["x0"], arrays["X"], arrays["U"])
+    return out
+
+
+def test_pool_and_dask_local_cluster_give_identical_results(tmp_path):
+    spec = _spec()
+    assert spec.n_runs == 8
+    pool = run_campaign(spec, tmp_path / "pool", workers=2, progress=False)
+    dask = run_campaign(spec, tmp_path / "dask", workers=2, local_cluster=True, progress=False)
+    assert (pool.backend, dask.backend) == ("process-pool", "dask-local-cluster")
+    assert pool.executed == dask.executed == 8 and pool.succeeded == 8
+    a, b = _comparable(tmp_path / "pool"), _comparable(tmp_path / "dask")
+    assert sorted(a) == sorted(b) == [r.run_id for r in spec.runs()]
+    for run_id in a:
+        sa, ma, pa, xa, Xa, Ua = a[run_id]
+        sb, mb, pb, xb, Xb, Ub = b[run_id]
+        assert (sa, ma, pa, xa) == (sb, mb, pb, xb)
+        np.testing.assert_array_equal(Xa, Xb)
+        np.testing.assert_array_equal(Ua, Ub)
+    # the same sample flies the same perturbed vehicle at every sweep value
+    assert a["000-0001"][2] == a["001-0001"][2]
+    # and an inline run of one task reproduces it too
+    run = spec.runs()[5]
+    rec = execute_run(run, keep_trajectory=True)
+    np.testing.assert_array_equal(rec["arrays"]["X"], a[run.run_id][4])
+
+
+def _slow_spec_file(tmp_path: Path) -> Path:
+    text = """
+[campaign]
+name = "resume"
+seed = 3
+samples = 40
+
+[controller]
+name = "lqr"
+
+[reference]
+name = "point"
+target = [1.0, 1.0, 1.0]
+
+[simulation]
+dt = 0.01
+steps = 400
+
+[perturbation]
+m = 0.1
+"""
+    path = tmp_path / "resume.toml"
+    path.write_text(text)
+    return path
+
+
+def test_killed_campaign_resumes_without_repeating_finished_runs(tmp_path):
+    spec_path = _slow_spec_file(tmp_path)
+    out = tmp_path / "out"
+    index = out / "index.jsonl"
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from quadx.cli import main; sys.exit(main())",
+        "campaign",
+        "run",
+        str(spec_path),
+        "--out",
+        str(out),
+        "--workers",
+        "1",
+    ]
+    proc = subprocess.Popen([*cmd, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if index.is_file() and index.read_bytes().count(b"\n") >= 8:
+                break
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.wait(timeout=30)
+    first = read_index(out)
+    assert 8 <= len(first) < 40, "the campaign should have been killed half-way"
+    first_ids = {r["run_id"] for r in first}
+
+    spec = load_spec(spec_path)
+    with pytest.raises(ParameterError, match="--resume"):
+        run_campaign(spec, out, workers=1, progress=False)
+    flown: list[str] = []
+    res = run_campaign(spec, out, workers=1, resume=True, progress=False, on_record=lambda r: flown.append(r["run_id"]))
+    assert res.skipped == len(first_ids) and res.executed == 40 - len(first_ids)
+    assert not first_ids & set(flown)
+    lines = [json.loads(ln) for ln in index.read_text().splitlines()]
+    assert len(lines) == 40 and len({r["run_id"] for r in lines}) == 40
+    assert {r["run_id"] for r in lines} == {r.run_id for r in spec.runs()}
+    assert run_campaign(spec, out, workers=1, resume=True, progress=False).executed == 0
+
+
+def test_run_that_raises_is_recorded_as_failed(tmp_path, capsys):
+    # attitudes spread +-120 deg: some initial pitches are beyond the Euler singularity -> raise
+    spec = _spec(
+        initial_state={"angles_deg": 120.0},
+        disturbance={},
+        sweep={},
+        campaign={"name": "failing", "seed": 11, "samples": 8},
+    )
+    res = run_campaign(spec, tmp_path / "f", workers=1, progress=False)
+    records = read_index(tmp_path / "f")
+    assert len(records) == 8 == res.executed
+    errors = [r for r in records if r["status"] == "error"]
+    assert errors and res.errors == len(errors) < 8
+    for r in errors:
+        assert "ParameterError" in r["error"] and "theta" in r["error"] and "Traceback" in r["traceback"]
+    assert main(["campaign", "report", str(tmp_path / "f"), "--json", "--no-figures"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["runs"] == 8 and report["failed"] >= len(errors) and report["errors"] == len(errors)
+    assert report["succeeded"] + report["failed"] == 8
+
+
+def test_report_json_and_figures(tmp_path, capsys):
+    spec = _spec(disturbance={}, campaign={"name": "rep", "seed": 1, "samples": 3})
+    run_campaign(spec, tmp_path / "r", workers=1, progress=False)
+    assert main(["campaign", "report", str(tmp_path / "r"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert {"runs", "succeeded", "failed", "groups", "by_sweep", "figures"} <= set(report)
+    assert report["runs"] == 6 and report["succeeded"] == 6
+    assert set(report["by_sweep"]) == {"max_position_error_m=0.5", "max_position_error_m=2.0"}
+    for g in report["by_sweep"].values():
+        assert 0 < g["rmse_median_m"] <= g["rmse_p90_m"]
+    assert all(Path(p).is_file() for p in report["figures"])
+    assert summarize(tmp_path / "r").table().count("\n") >= 4
+
+
+def test_example_specs_load():
+    names = sorted(p.name for p in EXAMPLES.glob("*.toml"))
+    assert "lqr-robustness.toml" in names
+    for path in EXAMPLES.glob("*.toml"):
+        spec = load_spec(path)
+        assert spec.n_runs >= 1
+    lqr = load_spec(EXAMPLES / "lqr-robustness.toml")
+    assert lqr.n_runs == 200 and lqr.data["simulation"] == {"dt": 0.05, "steps": 60, "plant": "rk4", "substeps": 1}
+
+
+@pytest.mark.parametrize(
+    ("table", "bad", "match"),
+    [
+        ("controller", {"name": "pid"}, "name must be one of"),
+        ("simulation", {"dt": -1.0}, "dt"),
+        ("perturbation", {"mass": 0.2}, "mass"),
+        ("disturbance", {"wind_force_N": [1.0]}, "wind_force_N"),
+        ("campaign", {"samples": 0}, "samples"),
+        ("sweep", {"controller.settings.N": []}, "non-empty"),
+    ],
+)
+def test_bad_spec_names_the_field(table, bad, match):
+    with pytest.raises(ParameterError, match=match):
+        spec_from_dict({table: bad})
+
+
+def test_other_spec_in_folder_is_refused(tmp_path):
+    run_campaign(_spec(campaign={"name": "a", "samples": 1}, sweep={}), tmp_path / "x", workers=1, progress=False)
+    with pytest.raises(ParameterError, match="another campaign"):
+        run_campaign(_spec(campaign={"name": "b", "samples": 1}, sweep={}), tmp_path / "x", resume=True, progress=False)
