@@ -18,7 +18,13 @@ __all__ = ["BENCHMARKS", "best_time", "machine_info", "register", "run_benchmark
 BENCHMARKS: dict[str, Callable[..., dict[str, Any]]] = {}
 
 #: Modules whose import registers benchmarks, in run order.
-_MODULES: tuple[str, ...] = ("quadx.bench._sim", "quadx.bench._nmpc", "quadx.bench._fast_mpc", "quadx.bench._batch")
+_MODULES: tuple[str, ...] = (
+    "quadx.bench._sim",
+    "quadx.bench._nmpc",
+    "quadx.bench._fast_mpc",
+    "quadx.bench._batch",
+    "quadx.bench._codegen",
+)
 
 
 def register(name: str) -> Callable:
