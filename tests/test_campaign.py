@@ -75,6 +75,17 @@ def test_pool_and_dask_local_cluster_give_identical_results(tmp_path):
     np.testing.assert_array_equal(rec["arrays"]["X"], a[run.run_id][4])
 
 
+def test_dask_scheduler_address(tmp_path):
+    from dask.distributed import LocalCluster
+
+    spec = _spec(campaign={"name": "addr", "seed": 7, "samples": 1, "save_trajectories": True})
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        res = run_campaign(spec, tmp_path / "addr", scheduler=cluster.scheduler_address, progress=False)
+    assert (res.backend, res.workers, res.executed, res.succeeded) == ("dask", 1, 2, 2)
+    rec = execute_run(spec.runs()[1], keep_trajectory=True)
+    np.testing.assert_array_equal(read_run(tmp_path / "addr", "001-0000")["arrays"]["X"], rec["arrays"]["X"])
+
+
 def _slow_spec_file(tmp_path: Path) -> Path:
     text = """
 [campaign]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.ticker import NullFormatter, ScalarFormatter
 
 from quadx.campaign._report import CampaignReport
 
@@ -96,6 +97,8 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
     ax.set_xticks(x)
     ax.set_xticklabels(labels)
     ax.set_yscale("log")
+    ax.yaxis.set_major_formatter(ScalarFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_ylabel("controller step time (ms)")
     ax.set_xlabel(axis_name)
     ax.set_title("solve time")

@@ -55,7 +55,7 @@ class CampaignRun:
     backend : str
         ``"inline"``, ``"process-pool"``, ``"dask-local-cluster"`` or ``"dask"``.
     workers : int
-        Worker processes (for ``"dask"``, the cluster's at submission).
+        Worker processes (for ``"dask"``, the cluster's when the runs were submitted).
     """
 
     directory: Path
@@ -136,7 +136,7 @@ def _pool(todo: list[RunSpec], stack: ExitStack, workers: int) -> Iterator[dict[
 
 
 def _dask(
-    todo: list[RunSpec], stack: ExitStack, workers: int, *, scheduler: str | None, name: str
+    todo: list[RunSpec], stack: ExitStack, workers: int, *, scheduler: str | None, name: str, info: dict[str, Any]
 ) -> Iterator[dict[str, Any]]:
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_as_completed
@@ -152,6 +152,7 @@ def _dask(
         client = stack.enter_context(Client(cluster))
     else:
         client = stack.enter_context(Client(scheduler))
+    info["workers"] = len(client.scheduler_info().get("workers", {}))
     token = uuid.uuid4().hex[:8]
     futures = {}
     for run in todo:
@@ -217,6 +218,7 @@ def run_campaign(
     t0 = time.perf_counter()
     n_workers = workers or os.cpu_count() or 1
     counts = {"ok": 0, "diverged": 0, "error": 0}
+    info: dict[str, Any] = {}
     with ExitStack() as stack:
         store = stack.enter_context(ResultStore(out, spec, resume=resume))
         done = store.finished(include_errors=not retry_errors)
@@ -224,7 +226,7 @@ def run_campaign(
         todo = [r for r in runs if r.run_id not in done]
         if scheduler is not None or local_cluster:
             backend = "dask" if scheduler is not None else "dask-local-cluster"
-            results = _dask(todo, stack, n_workers, scheduler=scheduler, name=spec.name)
+            results = _dask(todo, stack, n_workers, scheduler=scheduler, name=spec.name, info=info)
         elif n_workers == 1 or len(todo) <= 1:
             backend, results = "inline", _inline(todo, stack, n_workers)
         else:
@@ -253,5 +255,5 @@ def run_campaign(
         errors=counts["error"],
         wall_s=time.perf_counter() - t0,
         backend=backend,
-        workers=1 if backend == "inline" else n_workers,
+        workers=1 if backend == "inline" else info.get("workers", n_workers),
     )
