@@ -9,7 +9,8 @@ Warm start: the previous solution's states, inputs and *both* multiplier vectors
 ``lam_g``) are shifted by one interval; the first state is replaced by the measured one and
 the new last state is the step model applied to the last one.
 
-Failures: a solve that does not converge (or raises) falls back to the previous plan shifted
+Failures (the rules of :class:`quadx.mpc._fallback.PlanFallback`, shared with the fast MPCs): a
+solve that does not converge (or raises) falls back to the previous plan shifted
 by the steps since it was made, then, once that plan is used up, to the fallback controller
 (by default the LQR), else to hover; each fallback is recorded and counted, the run goes on.
 """
@@ -30,7 +31,7 @@ from quadx.model import check_state
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
 from quadx.mpc._settings import NMPCSettings
-from quadx.names import NU, NX, STATE_INDEX
+from quadx.names import NX, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import Controller, StepRecord
 
@@ -198,13 +199,11 @@ class NMPC:
         else:
             Q_e = lqr_terminal_cost(params, settings)
         self.Q_e = Q_e
-        if isinstance(fallback, str):
-            if fallback != "lqr":
-                raise ParameterError(f"fallback must be a Controller, None or 'lqr', got {fallback!r}")
-            fallback = _default_fallback(params, reference) if reference is not None else "lqr"
-        elif fallback is not None and not callable(fallback):
-            raise ParameterError("fallback must implement quadx.sim.Controller (u = fallback(t, x))")
-        self.fallback = fallback
+        from quadx.mpc._fallback import PlanFallback  # it imports this module: import here
+
+        self._fallback = PlanFallback(params, fallback)
+        if reference is not None:
+            self._fallback.bind(reference)
 
         self.ocp: ShootingNLP = build_shooting_nlp(params, settings, Q_e)
         base = {"print_time": False, "calc_lam_p": False, "error_on_fail": False, **self.ocp.solver_functions}
@@ -221,18 +220,13 @@ class NMPC:
     # ------------------------------------------------------------------ protocol
     def reset(self) -> None:
         """Forget the previous plan (the next solve is cold) and zero the counters."""
-        self._plan: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # last converged solution
-        self._plan_age = 0  # steps since it was computed
         self._warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # where the next solve starts
         self._warm_age = 0
         self._prediction: tuple[np.ndarray, np.ndarray, np.ndarray] | NMPCPrediction | None = None
         self._checked_until = -np.inf  # the reference is known to be feasible up to this time, s
         self.n_solves = self.n_failures = self.n_fallbacks = 0
         self.last_step = StepRecord()
-        if self.fallback is not None and not isinstance(self.fallback, str):
-            reset = getattr(self.fallback, "reset", None)
-            if callable(reset):
-                reset()
+        self._fallback.reset()  # forgets the last converged plan
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s).
@@ -249,8 +243,7 @@ class NMPC:
         x = check_state(x, name="x")
         if self.reference is None:
             self.reference = hover_reference(x[0:3], x[_IPSI])
-        if isinstance(self.fallback, str):  # "lqr", made once the reference is known
-            self.fallback = _default_fallback(self.params, self.reference)
+            self._fallback.bind(self.reference)
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
         # Yaw is an angle: move the reference by whole turns to within half a turn of the state.
@@ -288,15 +281,16 @@ class NMPC:
         fallback = None
         iterate = self._iterate(sol)
         if success and iterate is not None:
-            self._plan = self._warm = iterate
-            self._plan_age = self._warm_age = 0
+            self._warm, self._warm_age = iterate, 0
             self._prediction = (iterate[0], times, X_ref)  # made into an NMPCPrediction on demand
-            u = self._input(iterate[0], 0)
+            U = self._inputs(iterate[0])
+            self._fallback.store(U)
+            u = U[0]
         else:
             success = False
             self.n_failures += 1
             self.n_fallbacks += 1
-            u, fallback = self._fall_back(t, x)
+            u, fallback = self._fallback(t, x)
             if iterate is not None and status in _RESUMABLE:
                 # Not converged but still a sound point: the next solve continues from it.
                 self._warm, self._warm_age = iterate, 0
@@ -322,6 +316,11 @@ class NMPC:
 
     # ------------------------------------------------------------------ results
     @property
+    def fallback(self) -> Controller | str | None:
+        """The fallback controller (``"lqr"`` until the reference is known; ``None``: hover)."""
+        return self._fallback.controller
+
+    @property
     def prediction(self) -> NMPCPrediction | None:
         """The plan of the last successful solve (``None`` before the first)."""
         if isinstance(self._prediction, tuple):
@@ -329,9 +328,10 @@ class NMPC:
         return self._prediction
 
     # ------------------------------------------------------------------ internals
-    def _input(self, w: np.ndarray, k: int) -> np.ndarray:
-        v = w[k * NZ + NX : (k + 1) * NZ]
-        return self.ocp.omega_h + self.ocp.u_scale * v
+    def _inputs(self, w: np.ndarray) -> np.ndarray:
+        """The planned rotor speeds (N, 4), rad/s, in a decision vector."""
+        V = w[: self.settings.N * NZ].reshape(self.settings.N, NZ)[:, NX:]
+        return self.ocp.omega_h + self.ocp.u_scale * V
 
     def _cold_guess(self, x: np.ndarray) -> np.ndarray:
         N = self.settings.N
@@ -368,19 +368,8 @@ class NMPC:
         w_new[:NX] = x / self.ocp.x_scale
         return w_new, lx_new, lg_new
 
-    def _fall_back(self, t: float, x: np.ndarray) -> tuple[np.ndarray, str]:
-        N = self.settings.N
-        if self._plan is not None and self._plan_age + 1 < N:
-            self._plan_age += 1
-            return self._input(self._plan[0], self._plan_age), "shifted-plan"
-        self._plan = None  # used up
-        if self.fallback is not None and not isinstance(self.fallback, str):
-            name = "lqr" if type(self.fallback).__name__ == "LQRController" else type(self.fallback).__name__
-            return np.asarray(self.fallback(t, x), dtype=float).ravel(), name
-        return np.full(NU, self.ocp.omega_h), "hover"
-
     def _make_prediction(self, w: np.ndarray, times: np.ndarray, X_ref: np.ndarray) -> NMPCPrediction:
         N = self.settings.N
         X = np.vstack([w[k * NZ : k * NZ + NX] for k in range(N)] + [w[N * NZ :]]) * self.ocp.x_scale
-        U = np.vstack([self._input(w, k) for k in range(N)])
+        U = self._inputs(w)
         return NMPCPrediction(t=times, X=X, U=U, X_ref=X_ref)
