@@ -9,14 +9,16 @@ enter the hover dynamics, so the hover offset vanishes), the model is
 The QP (OSQP's form ``min 0.5 z' P z + q' z  s.t.  l <= A z <= u``) is affine in the parameter
 vector ``p = [x0 (12), x_ref,0 .. x_ref,N (12 each)]`` (SI units): ``q = M_q p``,
 ``l = l_0 + M_l p``, ``u = u_0 + M_u p``, with P and A constant. The QP is sparse:
-``z = [x_0 .. x_N, v_0 .. v_{N-1}]``; the dynamics are equality rows, the first block row
-``-x_0 = -x0`` carries the measured state, rotor limits and the optional tilt box are identity
-rows. (A condensed form, states eliminated, 80 variables, is cheaper per ADMM iteration but
-ill-conditioned with the DARE terminal weight, condition number ~1e6: OSQP then needs 100-400
-iterations and stops inaccurate; it is not offered.)
-Cost: sum over k = 0..N-1 of (x_k - x_ref,k)' Q (x_k - x_ref,k) + (omega_k - omega_h)' R
-(omega_k - omega_h), plus (x_N - x_ref,N)' Q_e (x_N - x_ref,N), with Q_e the discrete LQR
-Riccati matrix by default (so that without active constraints the first move is the LQR's).
+``z = [x_1 .. x_N, v_0 .. v_{N-1}]`` (x_0 is the measured state, not a variable); the dynamics
+are equality rows, the first one ``B v_0 - x_1 = -A_d x0`` carrying the state; rotor limits and
+the optional tilt box are identity rows. (A condensed form, states eliminated, 80 variables, is
+cheaper per ADMM iteration but ill-conditioned with the DARE terminal weight, condition number
+~1e6: OSQP then needs 100-400 iterations and stops inaccurate; it is not offered.)
+
+Cost (the NMPC's, without its constant x_0 term): sum over k = 0..N-1 of
+(x_k - x_ref,k)' Q (x_k - x_ref,k) + (omega_k - omega_h)' R (omega_k - omega_h), plus
+(x_N - x_ref,N)' Q_e (x_N - x_ref,N), with Q_e the discrete LQR Riccati matrix by default (so
+that without active constraints the first move is the LQR's).
 
 For code generation (OSQP's ``codegen`` with ``parameters="vectors"``), :class:`LinearMPCQP`
 holds every matrix: set up OSQP with ``(P, M_q p, A, l_0 + M_l p, u_0 + M_u p)`` and
@@ -240,25 +242,30 @@ def build_linear_mpc_qp(params: QuadParams, settings: LinearMPCSettings, Q_e: np
     v_lo, v_hi = (params.omega_min - omega_h) / s, (params.omega_max - omega_h) / s
     box = settings.tilt_box_rad
     n_p = NX * (N + 2)
-    nxs = NX * (N + 1)
-    Qs = [Q] * N + [Q_e]
-    Qbar = sp.block_diag(Qs, format="csr")  # on x_0 .. x_N
+    nxs = NX * N  # x_1 .. x_N; x_0 is the measured state, not a variable
+    Qbar = sp.block_diag([Q] * (N - 1) + [Q_e], format="csr")  # on x_1 .. x_N
     T = np.zeros((2, NX))
     T[0, STATE_INDEX["phi"]] = T[1, STATE_INDEX["theta"]] = 1.0
 
     P = sp.block_diag([Qbar, sp.kron(sp.eye(N), Rs)], format="csc")
-    M_q = sp.vstack([sp.hstack([sp.csr_matrix((nxs, NX)), -Qbar]), sp.csr_matrix((NU * N, n_p))], format="csr")
-    Ax = sp.kron(sp.eye(N + 1), -sp.eye(NX)) + sp.kron(sp.eye(N + 1, k=-1), A_d)
-    Bu = sp.kron(sp.vstack([sp.csr_matrix((1, N)), sp.eye(N)]), Bs)
+    # q = -Qbar [x_ref,1 .. x_ref,N]: the columns of p after x0 and x_ref,0.
+    M_q = sp.vstack([sp.hstack([sp.csr_matrix((nxs, 2 * NX)), -Qbar]), sp.csr_matrix((NU * N, n_p))], format="csr")
+    # Dynamics rows k = 0..N-1: A_d x_k + B v_k - x_{k+1} = 0, with A_d x_0 moved to the bounds.
+    Ax = sp.kron(sp.eye(N), -sp.eye(NX)) + sp.kron(sp.eye(N, k=-1), A_d)
+    Bu = sp.kron(sp.eye(N), Bs)
     rows = [sp.hstack([Ax, Bu]), sp.hstack([sp.csr_matrix((NU * N, nxs)), sp.eye(NU * N)])]
     lo, hi = [np.zeros(nxs), np.full(NU * N, v_lo)], [np.zeros(nxs), np.full(NU * N, v_hi)]
     if box is not None:
-        rows.append(sp.hstack([sp.csr_matrix((2 * N, NX)), sp.kron(sp.eye(N), T), sp.csr_matrix((2 * N, NU * N))]))
+        rows.append(sp.hstack([sp.kron(sp.eye(N), T), sp.csr_matrix((2 * N, NU * N))]))
         lo.append(np.full(2 * N, -box))
         hi.append(np.full(2 * N, box))
     A = sp.vstack(rows, format="csc")
+    # Dense weight blocks store their zeros: drop them, or the KKT factor fills in (7x slower).
+    P.eliminate_zeros()
+    A.eliminate_zeros()
     m = A.shape[0]
-    M_l = sp.csr_matrix((-np.ones(NX), (np.arange(NX), np.arange(NX))), shape=(m, n_p))
+    M_l = sp.vstack([sp.hstack([sp.csr_matrix(-A_d), sp.csr_matrix((NX, n_p - NX))]), sp.csr_matrix((m - NX, n_p))])
+    M_l = sp.csr_matrix(M_l)
     M_u = M_l
     input_index = nxs + np.arange(NU * N).reshape(N, NU)
     return LinearMPCQP(
@@ -391,10 +398,10 @@ class LinearMPC:
     def _vectors(self, x: np.ndarray, X_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`LinearMPCQP.vectors` without the sparse products (q = -Q_k x_ref,k; x0 rows)."""
         q, lb, ub = self._q, self._lb, self._ub
-        nq = NX * self.settings.N
-        q[:nq] = -(X_ref[:-1] @ self.settings.Q).ravel()
+        nq = NX * (self.settings.N - 1)
+        q[:nq] = -(X_ref[1:-1] @ self.settings.Q).ravel()
         q[nq : nq + NX] = -(self.Q_e @ X_ref[-1])
-        lb[:NX] = ub[:NX] = -x
+        lb[:NX] = ub[:NX] = -(self.qp.A_d @ x)
         return q, lb, ub
 
     def _solve(self, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, str, bool, int, float]:
@@ -446,7 +453,7 @@ class LinearMPC:
             qp = self.qp
             U = qp.omega_h + qp.input_scale * z[qp.input_index]
             self._fallback.store(U)
-            self._plan_data = (z, U, times, X_ref)
+            self._plan_data = (x, z, U, times, X_ref)
             cmd = U[0]
         else:
             success = False
@@ -474,6 +481,6 @@ class LinearMPC:
         """The plan of the last successful solve (``None`` before the first)."""
         if self._plan_data is None:
             return None
-        z, U, times, X_ref = self._plan_data
-        X = z[: NX * (self.settings.N + 1)].reshape(self.settings.N + 1, NX)
+        x0, z, U, times, X_ref = self._plan_data
+        X = np.vstack([x0, z[: NX * self.settings.N].reshape(self.settings.N, NX)])
         return NMPCPrediction(t=times, X=X, U=U, X_ref=X_ref)

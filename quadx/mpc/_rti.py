@@ -75,8 +75,13 @@ class RTISettings:
         HPIPM's preset; ``"speed_abs"`` converges in 3-4 iterations on task B.
     qp_max_iter : int
         Iteration limit of the QP solver; a QP that hits it fails (and falls back).
+    qp_tol : float
+        QP tolerance: HPIPM's ``res_g_max``, ``res_b_max``, ``res_d_max`` and ``res_m_max``
+        (stationarity, equality, inequality, complementarity), or OSQP's ``eps_abs`` and
+        ``eps_rel``. 1e-4 lets HPIPM stop after 2 iterations on task B (3 at 1e-5, 4 at its
+        default) with the same closed-loop RMSE to 4 digits.
     qp_warm_start : bool
-        Start HPIPM from the linearisation point (its ``warm_start``; 3 iterations instead of 4).
+        Start HPIPM from the linearisation point (its ``warm_start``; one iteration fewer).
     qp_options : mapping
         Extra options of the plugin (the ``hpipm`` or ``osqp`` dict), applied last.
     """
@@ -84,6 +89,7 @@ class RTISettings:
     qp_solver: QPSolver = "hpipm"
     hpipm_mode: str = "speed_abs"
     qp_max_iter: int = 50
+    qp_tol: float = 1e-4
     qp_warm_start: bool = True
     qp_options: Mapping[str, Any] = field(default_factory=dict)
 
@@ -98,6 +104,10 @@ class RTISettings:
         if not isinstance(self.qp_options, Mapping):
             raise ParameterError("RTISettings.qp_options must be a mapping of option names to values")
         object.__setattr__(self, "qp_max_iter", int(v))
+        tol = float(self.qp_tol)
+        if not (np.isfinite(tol) and tol > 0):
+            raise ParameterError(f"RTISettings.qp_tol must be positive and finite, got {self.qp_tol!r}")
+        object.__setattr__(self, "qp_tol", tol)
         object.__setattr__(self, "qp_options", dict(self.qp_options))
 
     def conic_options(self, N: int) -> dict[str, Any]:
@@ -106,6 +116,7 @@ class RTISettings:
         base: dict[str, Any] = {"error_on_fail": False, "print_time": False}
         if self.qp_solver == "hpipm":
             hp = {"mode": self.hpipm_mode, "iter_max": self.qp_max_iter, "warm_start": int(self.qp_warm_start)}
+            hp.update(dict.fromkeys(("res_g_max", "res_b_max", "res_d_max", "res_m_max"), self.qp_tol))
             return {
                 **base,
                 "N": N,
@@ -115,6 +126,7 @@ class RTISettings:
                 "hpipm": {**hp, **self.qp_options},
             }
         osqp_opts = {"verbose": False, "max_iter": max(self.qp_max_iter, 1), "polish": False}
+        osqp_opts.update(eps_abs=self.qp_tol, eps_rel=self.qp_tol)
         return {**base, "warm_start_primal": True, "osqp": {**osqp_opts, **self.qp_options}}
 
 
