@@ -73,3 +73,11 @@ def test_batch_rejects_bad_input(crazyflie):
     bad[1, 7] = 1.6
     with pytest.raises(ParameterError, match=r"x0\[1\]"):
         simulate_batch(crazyflie, bad, np.full((5, 4), crazyflie.omega_h), DT)
+
+
+def test_batch_flags_diverged_vehicles(crazyflie):
+    x0 = np.zeros((3, 12))
+    U = np.full((3, 400, 4), crazyflie.omega_h)
+    U[1, :, [0, 1]] += 300.0  # front rotors faster: a hard pitch: this one reaches the Euler singularity
+    res = simulate_batch(crazyflie, x0, U, DT)
+    assert res.diverged.tolist() == [False, True, False]

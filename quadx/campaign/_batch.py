@@ -67,6 +67,11 @@ def _lqr_law(x: ca.SX, x_ref: ca.SX, K: np.ndarray, u_h: np.ndarray, lo: float, 
     return ca.fmin(ca.fmax(u, lo), hi)
 
 
+def _theta_max(X: ca.MX) -> ca.MX:
+    """Largest |theta| along a trajectory (rad), computed where the trajectory is still in cache."""
+    return ca.mmax(ca.fabs(X[_ITHETA, :]))
+
+
 @lru_cache(maxsize=16)
 def _vehicle_function(
     params: QuadParams | None,
@@ -78,7 +83,7 @@ def _vehicle_function(
     lqr: tuple[tuple[float, ...], tuple[float, ...], float, float] | None,
     compiled: bool,
 ) -> ca.Function:
-    """One vehicle's rollout: (x0, U|x_ref[, p]) -> X (12 x (N + 1))[, U (4 x N)]."""
+    """One vehicle's rollout: (x0, U|x_ref[, p]) -> X (12 x (N + 1))[, U (4 x N)], theta_max."""
     if params is None:
         step = make_step(build_model(QuadParams.preset("crazyflie").with_(spin=spin)).f, dt, method, substeps)
     else:
@@ -94,7 +99,9 @@ def _vehicle_function(
         pm = [ca.MX.sym("p", NP)] if p else []
         args = [x0, U, *(ca.repmat(pm[0], 1, n_steps) for _ in pm)]
         X = ca.horzcat(x0, chain(*args))
-        fun = ca.Function("batch_rollout", [x0, U, *pm], [X], ["x0", "U", *["p"] * len(pm)], ["X"])
+        fun = ca.Function(
+            "batch_rollout", [x0, U, *pm], [X, _theta_max(X)], ["x0", "U", *["p"] * len(pm)], ["X", "theta_max"]
+        )
     else:
         K, u_h, lo, hi = np.array(lqr[0]).reshape(NU, NX), np.array(lqr[1]), lqr[2], lqr[3]
         x_ref = ca.SX.sym("x_ref", NX)
@@ -109,9 +116,9 @@ def _vehicle_function(
         fun = ca.Function(
             "batch_lqr_rollout",
             [x0, xr, *pm],
-            [ca.horzcat(x0, X), Uo],
+            [ca.horzcat(x0, X), Uo, _theta_max(X)],
             ["x0", "x_ref", *["p"] * len(pm)],
-            ["X", "U"],
+            ["X", "U", "theta_max"],
         )
     if compiled:
         from quadx.codegen._build import compile_function
@@ -162,7 +169,8 @@ def batch_rollout_function(
     Returns
     -------
     casadi.Function
-        ``(x0, U[, p]) -> X`` (open loop) or ``(x0, x_ref[, p]) -> (X, U)`` (LQR), with the
+        ``(x0, U[, p]) -> (X, theta_max)`` (open loop) or ``(x0, x_ref[, p]) -> (X, U, theta_max)``
+        (LQR; ``theta_max`` (1 x M) is each vehicle's largest |theta|, rad), with the
         vehicles side by side: ``X`` is 12 x ((N + 1) M), vehicle i's states at t = 0 .. N dt in
         columns i (N + 1) .. (i + 1) (N + 1) - 1; ``U`` is 4 x (N M).
     """
@@ -334,9 +342,11 @@ def simulate_batch(
     buf.set_arg(1, memoryview(second))
     if P is not None:
         buf.set_arg(2, memoryview(P))
+    theta_max = np.empty(M)
     buf.set_res(0, memoryview(X))
     if lqr is not None:
         buf.set_res(1, memoryview(U_out))
+    buf.set_res(2 if lqr is not None else 1, memoryview(theta_max))
     trigger()
-    diverged = ~np.isfinite(X[:, -1]).all(axis=1) | (np.abs(X[:, :, _ITHETA]).max(axis=1) >= THETA_LIMIT)
+    diverged = ~np.isfinite(X[:, -1]).all(axis=1) | ~(theta_max < THETA_LIMIT)
     return BatchRollout(X=X, U=U_out, dt=dt, diverged=diverged)
