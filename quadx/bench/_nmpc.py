@@ -11,7 +11,8 @@ RMSE = sqrt(mean over k = 1..K of |p_k - p_ref(t_k)|^2).
 ``median_ms`` etc. are the wall times of the IPOPT call (``StepRecord.solve_s``); the whole
 controller call (reference sampling, warm-start shift, bookkeeping) is ``call_median_ms``. The
 baseline is a plain ``casadi.Opti`` script of the same problem (MX graph, no ``expand``,
-primal warm start), run in the same process.
+primal warm start), run in the same process; task B's ``baselines`` add our NLP with CasADi's
+whole-NLP derivatives in its virtual machine, and FATROP (:class:`FatropNMPC`).
 """
 
 from __future__ import annotations
@@ -77,9 +78,14 @@ def _nmpc_task(name: str, quick: bool) -> dict:
     if name == "b":
         plain = NMPC(params, reference, settings=NMPCSettings(**_plain_fields()))
         base = _figures(params, plain, reference, x0, steps)
+        fatrop = _figures(params, FatropNMPC(params, reference, _settings()), reference, x0, steps)
         figures["baselines"] = {
             "nlpsol_sx_whole_nlp_derivatives_vm_median_ms": base["median_ms"],
             "nlpsol_sx_whole_nlp_derivatives_vm_mean_iterations": base["mean_iterations"],
+            "fatrop_median_ms": fatrop["median_ms"],
+            "fatrop_mean_iterations": fatrop["mean_iterations"],
+            "fatrop_rmse_m": fatrop["rmse_m"],
+            "fatrop_fallbacks": fatrop["fallbacks"],
         }
     return figures
 
@@ -108,6 +114,38 @@ def bench_nmpc_task_a(quick: bool = False) -> dict:
 def bench_nmpc_task_b(quick: bool = False) -> dict:
     """Task B (figure-eight, 200 steps): per-step IPOPT time, iterations, RMSE, fallbacks."""
     return _nmpc_task("b", quick)
+
+
+class FatropNMPC(NMPC):
+    """The same NMPC solved by FATROP (CasADi's structure-exploiting interior point), a baseline.
+
+    FATROP detects the stage structure itself (``structure_detection: auto``) and needs the
+    gap-closing rows as x_{k+1} - F(x_k, u_k), so those rows are negated; its derivatives are
+    CasADi's, evaluated in the virtual machine (``expand``). Warm start: the NMPC's shifted
+    primal-dual point, with ``mu_init`` 1e-6 (FATROP has no ``warm_start_init_point``).
+
+    Parameters
+    ----------
+    params : QuadParams
+        The vehicle.
+    reference : callable
+        ``reference(t) -> x_ref`` with ``sample``.
+    settings : NMPCSettings
+        Horizon, weights, tolerance.
+    """
+
+    def __init__(self, params: QuadParams, reference, settings: NMPCSettings) -> None:
+        super().__init__(params, reference, settings=settings)
+        g = self.ocp.nlp["g"]
+        nlp = {**self.ocp.nlp, "g": ca.vertcat(g[:12], -g[12:])}
+        opts = {
+            "structure_detection": "auto",
+            "equality": [True] * self.ocp.n_g,
+            "expand": True,
+            "print_time": False,
+            "fatrop": {"print_level": 0, "tol": settings.tol, "mu_init": 1e-6},
+        }
+        self._cold = self.solver = ca.nlpsol("nmpc_fatrop", "fatrop", nlp, opts)
 
 
 class OptiNMPC:
