@@ -216,6 +216,16 @@ def test_bad_spec_names_the_field(table, bad, match):
         spec_from_dict({table: bad})
 
 
+def test_bad_controller_setting_stops_before_any_run(tmp_path):
+    spec = _spec(controller={"name": "nmpc", "settings": {"horizon": 10}}, sweep={})
+    with pytest.raises(ParameterError, match="horizon"):
+        run_campaign(spec, tmp_path / "bad", workers=1, progress=False)
+    spec = _spec(sweep={"controller.settings.N": [0]}, controller={"name": "nmpc"})
+    with pytest.raises(ParameterError, match="N"):
+        run_campaign(spec, tmp_path / "bad2", workers=1, progress=False)
+    assert not (tmp_path / "bad" / "index.jsonl").exists()
+
+
 def test_other_spec_in_folder_is_refused(tmp_path):
     run_campaign(_spec(campaign={"name": "a", "samples": 1}, sweep={}), tmp_path / "x", workers=1, progress=False)
     with pytest.raises(ParameterError, match="another campaign"):

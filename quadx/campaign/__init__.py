@@ -16,7 +16,7 @@ nominal controller, which is reset before each flight).
 """
 
 from quadx.campaign._batch import BatchRollout, batch_rollout_function, simulate_batch
-from quadx.campaign._execute import build_controller, build_reference, execute_run, initial_state
+from quadx.campaign._execute import build_controller, build_reference, check_config, execute_run, initial_state
 from quadx.campaign._figures import report_figures
 from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state, wind_step
 from quadx.campaign._report import CampaignReport, summarize
@@ -47,6 +47,7 @@ __all__ = [
     "batch_rollout_function",
     "build_controller",
     "build_reference",
+    "check_config",
     "execute_run",
     "fly_disturbed",
     "initial_state",

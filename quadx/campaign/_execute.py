@@ -41,7 +41,7 @@ from quadx.names import STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import Controller, Reference, run_closed_loop
 
-__all__ = ["build_controller", "build_reference", "execute_run", "initial_state"]
+__all__ = ["build_controller", "build_reference", "check_config", "execute_run", "initial_state"]
 
 #: Metrics kept in each run's record (those of :func:`quadx.sim.closed_loop_metrics`).
 _METRICS = (
@@ -156,6 +156,51 @@ def build_controller(params: QuadParams, reference: Reference, table: Mapping[st
     except TypeError as exc:
         raise ParameterError(f"campaign spec [controller.settings] ({name}): {exc}") from None
     raise ParameterError(f"campaign spec [controller]: unknown name {name!r}")
+
+
+def check_config(config: Mapping[str, Any]) -> None:
+    """Check a run's vehicle, reference and controller settings without building the controller.
+
+    Cheap enough to call for every sweep point before any run is dispatched, so a misspelt
+    setting stops the campaign at once instead of making every run an error.
+
+    Parameters
+    ----------
+    config : mapping
+        A run's spec tables (:attr:`RunSpec.config`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the bad entry.
+    """
+    import dataclasses
+    import inspect
+
+    nominal_params(config["vehicle"])
+    build_reference(config["reference"])
+    table = config["controller"]
+    name, settings = table.get("name", "lqr"), dict(table.get("settings", {}))
+    if name in ("lqr", "dlqr"):
+        from quadx.linearize import design_lqr
+
+        known = set(inspect.signature(design_lqr).parameters) - {"params", "dt"}
+        known |= {"max_position_error_m", "yaw_scheduling"}
+    elif name == "nmpc":
+        from quadx.mpc import NMPCSettings
+
+        settings.pop("fallback", None)
+        known = {f.name for f in dataclasses.fields(NMPCSettings)}
+        if set(settings) <= known:
+            NMPCSettings(**{"dt": config["simulation"]["dt"], **settings})  # validates the values
+    else:
+        known = {"u"}
+    unknown = set(settings) - known
+    if unknown:
+        raise ParameterError(
+            f"campaign spec [controller.settings]: unknown settings {sorted(unknown)} for {name!r}; known: "
+            f"{sorted(known)}"
+        )
 
 
 @lru_cache(maxsize=8)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from quadx.campaign._execute import execute_run
+from quadx.campaign._execute import check_config, execute_run
 from quadx.campaign._spec import CampaignSpec, RunSpec
 from quadx.campaign._store import ResultStore
 from quadx.errors import ParameterError
@@ -209,7 +209,8 @@ def run_campaign(
     Raises
     ------
     ParameterError
-        Conflicting options, or a folder that holds other results.
+        Conflicting options, a bad controller or reference setting (checked for every sweep
+        point before any run starts), or a folder that holds other results.
     """
     if scheduler is not None and local_cluster:
         raise ParameterError("give a Dask scheduler address or local_cluster=True, not both")
@@ -219,10 +220,12 @@ def run_campaign(
     n_workers = workers or os.cpu_count() or 1
     counts = {"ok": 0, "diverged": 0, "error": 0}
     info: dict[str, Any] = {}
+    runs = spec.runs()
+    for run in runs[:: spec.samples]:  # one per sweep point
+        check_config(run.config)
     with ExitStack() as stack:
         store = stack.enter_context(ResultStore(out, spec, resume=resume))
         done = store.finished(include_errors=not retry_errors)
-        runs = spec.runs()
         todo = [r for r in runs if r.run_id not in done]
         if scheduler is not None or local_cluster:
             backend = "dask" if scheduler is not None else "dask-local-cluster"

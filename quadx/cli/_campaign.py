@@ -52,16 +52,27 @@ def run_run(args: argparse.Namespace) -> int:
     from quadx.campaign import load_spec, run_campaign
 
     spec = load_spec(args.spec)
-    res = run_campaign(
-        spec,
-        args.out,
-        workers=args.workers,
-        scheduler=args.scheduler,
-        local_cluster=args.local_cluster,
-        resume=args.resume,
-        retry_errors=args.retry_errors,
-        progress=not args.no_progress,
-    )
+    try:
+        res = run_campaign(
+            spec,
+            args.out,
+            workers=args.workers,
+            scheduler=args.scheduler,
+            local_cluster=args.local_cluster,
+            resume=args.resume,
+            retry_errors=args.retry_errors,
+            progress=not args.no_progress,
+        )
+    except KeyboardInterrupt:
+        from quadx.campaign import read_index
+
+        done = len(read_index(args.out))
+        print(
+            f"\nquadx campaign run: interrupted; {done} of {spec.n_runs} runs are recorded in {args.out}. "
+            f"Continue with: quadx campaign run {args.spec} --out {args.out} --resume",
+            file=sys.stderr,
+        )
+        return 130
     summary = res.to_dict()
     summary["name"] = spec.name
     if args.json:
