@@ -112,3 +112,14 @@ def test_bad_arguments_are_named(crazyflie):
         RTISettings(hpipm_mode="fast")
     with pytest.raises(ParameterError, match="settings must be an NMPCSettings"):
         RTI(crazyflie, settings=RTISettings())
+
+
+def test_tilt_limit_holds_in_closed_loop(crazyflie):
+    """The tilt box is a state bound of the QP; one SQP step per sample keeps it to a few 0.1 deg."""
+    from quadx.sim import tilt_deg
+
+    ref = point_reference((1.0, 1.0, 1.0))
+    rti = RTI(crazyflie, ref, settings=NMPCSettings(Q_e=10 * Q, tilt_max_deg=10.0))
+    res = run_closed_loop(crazyflie, rti, np.zeros(12), 40 * DT, DT, reference=ref)
+    assert rti.n_fallbacks == 0
+    assert tilt_deg(res.X).max() <= 10.5

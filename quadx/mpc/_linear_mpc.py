@@ -94,7 +94,9 @@ class LinearMPCSettings:
         Let OSQP adapt rho (each change refactors the KKT matrix; without it, steps with active
         rotor or tilt limits can need thousands of iterations).
     check_termination : int
-        OSQP checks convergence every this many iterations.
+        OSQP checks convergence every this many iterations (a check costs about one iteration).
+        On task B the warm-started solves converge after 11-16 iterations: 8 stops them at 16
+        (10 stops at 20, 5 at 15 with three checks).
     polishing : bool
         OSQP's solution polishing (an extra KKT solve on the active set; exact solutions).
     warm_start : bool
@@ -123,7 +125,7 @@ class LinearMPCSettings:
     max_iter: int = 4000
     rho: float = 0.1
     adaptive_rho: bool = True
-    check_termination: int = 10
+    check_termination: int = 8
     polishing: bool = False
     warm_start: bool = True
     check_reference: bool = True
