@@ -8,9 +8,9 @@ Rotor limits and the optional tilt box are variable bounds.
 
 The Jacobian and Lagrangian Hessian handed to IPOPT are assembled from two small Functions of
 one interval, mapped over the horizon (``block_derivatives``): they are exactly CasADi's
-derivatives of the same step, but small enough to compile to C in about a second, and their
-compiled code stays in the instruction cache, where the derivative of the whole NLP would be a
-150,000-instruction straight line.
+derivatives of the same step, but small enough to compile to C in a few seconds (once: the
+cache is on disk), and their compiled code stays in the instruction cache, where the derivative
+of the whole NLP would be a 150,000-instruction straight line.
 """
 
 from __future__ import annotations

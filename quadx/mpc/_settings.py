@@ -90,7 +90,7 @@ class NMPCSettings:
     block_derivatives : bool
         Give IPOPT constraint Jacobians and Lagrangian Hessians assembled from one small
         Function per shooting interval (mapped over the horizon), instead of CasADi's derivative
-        of the whole NLP. Same numbers; the small Functions compile in a second and stay in cache.
+        of the whole NLP. Same numbers; the small Functions compile in seconds and stay in cache.
     input_scale : float, optional
         Scale of the rotor-speed decision variables, rad/s: omega = omega_h + input_scale * v.
         Default omega_h, so that v is O(1).
