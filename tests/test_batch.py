@@ -69,6 +69,10 @@ def test_batch_rejects_bad_input(crazyflie):
         simulate_batch(crazyflie, x0, np.full((2, 5, 4), crazyflie.omega_max * 2), DT)
     with pytest.raises(ParameterError, match="x0"):
         simulate_batch(crazyflie, np.zeros((2, 11)), np.full((5, 4), crazyflie.omega_h), DT)
+    U = np.full((2, 5, 4), crazyflie.omega_h)
+    U[1, 2, 3] = np.nan
+    with pytest.raises(ParameterError, match=r"u\[1\]"):
+        simulate_batch(crazyflie, x0, U, DT)
     bad = x0.copy()
     bad[1, 7] = 1.6
     with pytest.raises(ParameterError, match=r"x0\[1\]"):

@@ -83,7 +83,8 @@ def _vehicle_function(
     lqr: tuple[tuple[float, ...], tuple[float, ...], float, float] | None,
     compiled: bool,
 ) -> ca.Function:
-    """One vehicle's rollout: (x0, U|x_ref[, p]) -> X (12 x (N + 1))[, U (4 x N)], theta_max."""
+    """One vehicle's rollout: (x0, U[, p]) -> (X (12 x (N + 1)), theta_max, u_min, u_max), or under
+    LQR (x0, x_ref[, p]) -> (X, U (4 x N), theta_max)."""
     if params is None:
         step = make_step(build_model(QuadParams.preset("crazyflie").with_(spin=spin)).f, dt, method, substeps)
     else:
@@ -100,7 +101,11 @@ def _vehicle_function(
         args = [x0, U, *(ca.repmat(pm[0], 1, n_steps) for _ in pm)]
         X = ca.horzcat(x0, chain(*args))
         fun = ca.Function(
-            "batch_rollout", [x0, U, *pm], [X, _theta_max(X)], ["x0", "U", *["p"] * len(pm)], ["X", "theta_max"]
+            "batch_rollout",
+            [x0, U, *pm],
+            [X, _theta_max(X), ca.mmin(U), ca.mmax(U)],
+            ["x0", "U", *["p"] * len(pm)],
+            ["X", "theta_max", "u_min", "u_max"],
         )
     else:
         K, u_h, lo, hi = np.array(lqr[0]).reshape(NU, NX), np.array(lqr[1]), lqr[2], lqr[3]
@@ -169,8 +174,9 @@ def batch_rollout_function(
     Returns
     -------
     casadi.Function
-        ``(x0, U[, p]) -> (X, theta_max)`` (open loop) or ``(x0, x_ref[, p]) -> (X, U, theta_max)``
-        (LQR; ``theta_max`` (1 x M) is each vehicle's largest |theta|, rad), with the
+        ``(x0, U[, p]) -> (X, theta_max, u_min, u_max)`` (open loop) or ``(x0, x_ref[, p]) -> (X, U,
+        theta_max)`` (LQR; ``theta_max`` (1 x M) is each vehicle's largest |theta|, rad, and
+        ``u_min``/``u_max`` its smallest and largest rotor speed, rad/s), with the
         vehicles side by side: ``X`` is 12 x ((N + 1) M), vehicle i's states at t = 0 .. N dt in
         columns i (N + 1) .. (i + 1) (N + 1) - 1; ``U`` is 4 x (N M).
     """
@@ -190,6 +196,25 @@ def batch_rollout_function(
 def _mapped(one: ca.Function, n_vehicles: int, threads: int) -> ca.Function:
     """``one`` mapped over the vehicles (building a map costs about a second: cached)."""
     return one.map(n_vehicles, "thread", threads) if threads > 1 else one.map(n_vehicles)
+
+
+def _check_speeds(
+    U: np.ndarray, u_min: np.ndarray, u_max: np.ndarray, params: list[QuadParams], diverged: np.ndarray
+) -> None:
+    """Raise for rotor speeds outside a vehicle's limits (from the per-vehicle extremes the
+    compiled code returned) or non-finite (a NaN input makes its vehicle's state non-finite, so
+    only the diverged vehicles' inputs are scanned for it)."""
+    lo = np.array([p.omega_min for p in params])
+    hi = np.array([p.omega_max for p in params])
+    bad = ~((lo <= u_min) & (u_max <= hi))
+    for i in np.flatnonzero(diverged):
+        bad[i] |= not np.isfinite(U[i]).all()
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise ParameterError(
+            f"u[{i}] has rotor speeds that are not finite or outside [omega_min, omega_max] = "
+            f"[{lo[i]:g}, {hi[i]:g}] rad/s (min {u_min[i]:g}, max {u_max[i]:g})"
+        )
 
 
 def _lqr_tuple(controller) -> tuple[np.ndarray, np.ndarray, float, float]:
@@ -308,12 +333,6 @@ def simulate_batch(
             Uin = np.broadcast_to(Uin, (M, *Uin.shape))
         if Uin.ndim != 3 or Uin.shape[0] != M or Uin.shape[2] != NU or Uin.shape[1] < 1:
             raise ParameterError(f"u must have shape (M, N, {NU}) or (N, {NU}) (rad/s), got {np.shape(u)}")
-        lo = min(p.omega_min for p in ([shared] if shared else plist))
-        hi = max(p.omega_max for p in ([shared] if shared else plist))
-        if not (lo <= Uin.min() and Uin.max() <= hi):  # False for NaN too
-            raise ParameterError(
-                f"u has rotor speeds that are not finite or outside [omega_min, omega_max] = [{lo:g}, {hi:g}] rad/s"
-            )
         N = Uin.shape[1]
         second = np.ascontiguousarray(Uin)
 
@@ -342,11 +361,16 @@ def simulate_batch(
     buf.set_arg(1, memoryview(second))
     if P is not None:
         buf.set_arg(2, memoryview(P))
-    theta_max = np.empty(M)
+    theta_max, u_min, u_max = np.empty(M), np.empty(M), np.empty(M)
     buf.set_res(0, memoryview(X))
     if lqr is not None:
         buf.set_res(1, memoryview(U_out))
-    buf.set_res(2 if lqr is not None else 1, memoryview(theta_max))
+        buf.set_res(2, memoryview(theta_max))
+    else:
+        for i, arr in enumerate((theta_max, u_min, u_max)):
+            buf.set_res(1 + i, memoryview(arr))
     trigger()
     diverged = ~np.isfinite(X[:, -1]).all(axis=1) | ~(theta_max < THETA_LIMIT)
+    if lqr is None:
+        _check_speeds(second, u_min, u_max, [shared] * M if shared else plist, diverged)
     return BatchRollout(X=X, U=U_out, dt=dt, diverged=diverged)
