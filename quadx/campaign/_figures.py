@@ -54,7 +54,10 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    labels = [g["label"] for g in report.groups]
+    if len(report.sweep_axes) == 1:  # the axis name goes on the x label, the values on the ticks
+        labels = [str(next(iter(g["sweep"].values()), g["label"])) for g in report.groups]
+    else:
+        labels = [g["label"] for g in report.groups]
     axis_name = ", ".join(a.rsplit(".", 1)[-1] for a in report.sweep_axes) or "campaign"
     fig, axes = new_figure(2, 2, figsize=(11.0, 7.5))
     ax = axes[0, 0]
@@ -96,13 +99,17 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
             ax.annotate(f"{n} fallbacks", (i, 1.0), xycoords=("data", "axes fraction"), ha="center", va="top")
     ax.set_xticks(x)
     ax.set_xticklabels(labels)
-    ax.set_yscale("log")
-    ax.yaxis.set_major_formatter(ScalarFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
+    values = np.concatenate([d for d in med + p90 if d.size]) if any(d.size for d in med + p90) else np.ones(1)
+    if values.min() > 0 and values.max() / values.min() > 30:  # log only when it spans decades
+        ax.set_yscale("log")
+        ax.yaxis.set_major_formatter(ScalarFormatter())
+        ax.yaxis.set_minor_formatter(NullFormatter())
+    else:
+        ax.set_ylim(bottom=0)
     ax.set_ylabel("controller step time (ms)")
     ax.set_xlabel(axis_name)
     ax.set_title("solve time")
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
     fig.suptitle(f"campaign {report.name}: {len(report.records)} runs")
     paths = [save_figure(fig, directory / f"summary.{fmt}", dpi=110)]
 
