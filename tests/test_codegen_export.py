@@ -87,6 +87,8 @@ def test_verify_meets_the_bars(exported):
     ver = verify(exp, built, samples=20)
     assert ver.max_rel_error_functions <= 1e-12
     assert ver.controllers["lqr"] <= 1e-9 and ver.controllers["nmpc"] <= 1e-9
+    assert ver.controllers["linear-mpc"] <= 1e-9
+    assert set(ver.closed_loop) == {"nmpc", "linear-mpc", "lqr"}
     assert ver.closed_loop["nmpc"]["steps"] == 200
     assert ver.closed_loop_max_position_diff_m <= 1e-6
     assert ver.verified
@@ -116,29 +118,33 @@ def test_lqr_function_equals_controller_with_yaw_and_cap(crazyflie):
 def test_makefile_builds_and_flies(tmp_path, crazyflie):
     if shutil.which("make") is None:
         pytest.skip("needs make")
-    exp = generate(tmp_path, crazyflie, what=("lqr", "example"))
+    exp = generate(tmp_path, crazyflie, what=("linear-mpc", "example"))
     assert exp.nmpc is None and "#define QUADX_HAS_NMPC 0" in (tmp_path / "quadx.h").read_text()
-    proc = subprocess.run(["make", "-C", str(tmp_path)], capture_output=True, text=True)
+    proc = subprocess.run(["make", "-j2", "-C", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
-    assert "warning" not in proc.stderr
-    run = subprocess.run([str(tmp_path / "quadx_demo"), "lqr", "40"], capture_output=True, text=True, check=True)
+    own = [ln for ln in proc.stderr.splitlines() if "warning" in ln and "osqp/" not in ln and "_gen.c" not in ln]
+    assert not own, own
+    run = subprocess.run([str(tmp_path / "quadx_demo"), "linear-mpc", "40"], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
     X_c = np.genfromtxt(run.stdout.splitlines()[1:], delimiter=",")[:, 1:13]
     ref = figure8_reference()
-    exp.lqr.reference = ref
+    exp.linear_mpc.reference = ref
     x0 = np.zeros(12)
     x0[2] = 1.0
-    res = run_closed_loop(crazyflie, exp.lqr, x0, 40 * 0.05, 0.05, reference=ref)
+    res = run_closed_loop(crazyflie, exp.linear_mpc, x0, 40 * 0.05, 0.05, reference=ref)
     assert np.max(np.abs(X_c - res.X)) <= 1e-9
 
 
 def test_regenerate_removes_stale_outputs(tmp_path, crazyflie):
-    generate(tmp_path, crazyflie, what=("lqr",))
+    generate(tmp_path, crazyflie, what=("lqr", "linear-mpc"))
+    assert (tmp_path / "osqp").is_dir()
     (tmp_path / "build").mkdir()
     (tmp_path / "build" / "libquadx_model.so").write_bytes(b"stale")
     exp = generate(tmp_path, crazyflie, what=("model",))
     assert not (tmp_path / "build").exists()
     assert not (tmp_path / "quadx_lqr_gen.c").exists()
     assert {f.name for f in exp.files} == {p.name for p in tmp_path.iterdir()}
+    assert not (tmp_path / "osqp").exists()
 
 
 def test_bad_arguments(tmp_path, crazyflie):

@@ -1,7 +1,7 @@
 """Build a C export with the system compiler: objects, shared libraries, the example programs.
 
 The same commands as the export's ``Makefile`` (objects in ``build/``, CasADi's files with
-``-Wno-unused-parameter``, quadx's own files with plain ``-Wall -Wextra``), run as argument lists,
+``-Wno-unused-parameter``, as OSQP's, quadx's own files with plain ``-Wall -Wextra``), run as argument lists,
 two at a time. Every build starts from an empty ``build/`` folder, so no stale object or library
 is ever linked or loaded. Warnings are collected per file: the files quadx writes must have none.
 """
@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from quadx.codegen._build import find_compiler
-from quadx.codegen._export import Export
+from quadx.codegen._export import OSQP_INCLUDES, Export, osqp_sources
 from quadx.errors import CompileError
 
 __all__ = ["BUILD_FLAGS", "WARNINGS", "BuildResult", "build"]
@@ -121,11 +121,16 @@ def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None
     res = BuildResult(flags=tuple(flags))
     own = [out / "quadx.c"] + [out / n for n in ("main.c", "bench.c") if (out / n).is_file()]
     gen = list(exp.sources.values())
+    osqp = osqp_sources(exp)
+    inc = [f"-I{out / flag[2:]}" for flag in OSQP_INCLUDES] if osqp else []
+    obj = {src: bdir / f"{src.stem}.o" for src in gen + own}
+    obj.update({src: bdir / src.relative_to(out).with_suffix(".o") for src in osqp})
     cmds = []
-    for src in sorted(gen, key=lambda p: -p.stat().st_size) + own:
-        warn = GEN_WARNINGS if src in gen else WARNINGS
-        argv = [cc, *flags, "-fPIC", *warn, "-c", str(src), "-o", str(bdir / f"{src.stem}.o")]
-        cmds.append((src.name, argv))
+    for src in sorted(gen + osqp, key=lambda p: -p.stat().st_size) + own:
+        warn = WARNINGS if src in own else GEN_WARNINGS
+        obj[src].parent.mkdir(parents=True, exist_ok=True)
+        argv = [cc, *flags, "-fPIC", *warn, *inc, "-c", str(src), "-o", str(obj[src])]
+        cmds.append((str(src.relative_to(out)), argv))
     res.commands += [argv for _, argv in cmds]
     for name, err in _run_all(cmds, jobs).items():
         lines = [ln for ln in err.splitlines() if "warning:" in ln]
@@ -137,7 +142,7 @@ def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None
         lib = bdir / f"lib{src.stem[: -len('_gen')]}.so"
         links.append((part, [cc, "-shared", str(bdir / f"{src.stem}.o"), "-o", str(lib), "-lm"]))
         res.libraries[part] = lib
-    objs = [str(bdir / "quadx.o")] + [str(bdir / f"{p.stem}.o") for p in gen]
+    objs = [str(bdir / "quadx.o")] + [str(obj[p]) for p in gen + osqp]
     links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / "libquadx.so"), "-lm"]))
     res.libraries["all"] = bdir / "libquadx.so"
     for name, prog in (("demo", "main"), ("bench", "bench")):

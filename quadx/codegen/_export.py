@@ -34,10 +34,10 @@ from quadx.errors import ParameterError
 from quadx.names import NP, NU, NX, PARAM_NAMES
 from quadx.params import QuadParams
 
-__all__ = ["PARTS", "Export", "generate"]
+__all__ = ["PARTS", "Export", "c_literal", "generate"]
 
 #: The parts ``generate(what=...)`` can write.
-PARTS: tuple[str, ...] = ("model", "lqr", "nmpc", "example")
+PARTS: tuple[str, ...] = ("model", "lqr", "nmpc", "linear-mpc", "example")
 
 #: Name of the file listing what :func:`generate` wrote (read back by the build and verify steps).
 MANIFEST = "quadx_manifest.json"
@@ -65,6 +65,10 @@ class Export:
         The law as a CasADi Function (``quadx_cg_lqr``).
     nmpc : NMPCStep or None
         The NMPC step (``quadx_cg_nmpc_step``).
+    linear_mpc : LinearMPC or None
+        The Python twin of ``quadx_linear_mpc_step`` (OSQP generated its solver into ``osqp/``).
+    osqp_files : list of pathlib.Path
+        OSQP's generated solver (sources, headers, workspace).
     files : list of pathlib.Path
         Every file written.
     sources : dict
@@ -81,6 +85,8 @@ class Export:
     lqr: object | None = None
     lqr_function: ca.Function | None = None
     nmpc: NMPCStep | None = None
+    linear_mpc: object | None = None
+    osqp_files: list[Path] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
     sources: dict[str, Path] = field(default_factory=dict)
     label: str = ""
@@ -92,11 +98,21 @@ class Export:
             out["lqr"] = [self.lqr_function]
         if self.nmpc is not None:
             out["nmpc"] = [self.nmpc.function]
+        if self.linear_mpc is not None:
+            from quadx.codegen._linear_mpc_c import linear_mpc_functions
+
+            out["linear_mpc"] = linear_mpc_functions(self.linear_mpc)
         return out
 
 
-def _c(v: float) -> str:
-    """A C double literal that reads back as exactly ``v``."""
+def c_literal(v: float) -> str:
+    """A C double literal that reads back as exactly ``v`` (``INFINITY`` for inf).
+
+    Parameters
+    ----------
+    v : float
+        The value.
+    """
     v = float(v)
     if math.isinf(v):
         return "INFINITY" if v > 0 else "(-INFINITY)"
@@ -105,7 +121,7 @@ def _c(v: float) -> str:
 
 
 def _c_array(values) -> str:
-    return "{" + ", ".join(_c(v) for v in np.asarray(values, dtype=float).ravel()) + "}"
+    return "{" + ", ".join(c_literal(v) for v in np.asarray(values, dtype=float).ravel()) + "}"
 
 
 def _write(path: Path, text: str, files: list[Path]) -> None:
@@ -198,12 +214,13 @@ def _header(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
         f"#define QUADX_NX {NX}",
         f"#define QUADX_NU {NU}",
         f"#define QUADX_NP {NP}",
-        f"#define QUADX_DT {_c(exp.dt)} /* s */",
-        f"#define QUADX_OMEGA_MIN {_c(params.omega_min)} /* rad/s */",
-        f"#define QUADX_OMEGA_MAX {_c(params.omega_max)} /* rad/s */",
-        f"#define QUADX_OMEGA_H {_c(params.omega_h)} /* rad/s, hover speed (EQ 4.1.4) */",
+        f"#define QUADX_DT {c_literal(exp.dt)} /* s */",
+        f"#define QUADX_OMEGA_MIN {c_literal(params.omega_min)} /* rad/s */",
+        f"#define QUADX_OMEGA_MAX {c_literal(params.omega_max)} /* rad/s */",
+        f"#define QUADX_OMEGA_H {c_literal(params.omega_h)} /* rad/s, hover speed (EQ 4.1.4) */",
         f"#define QUADX_HAS_LQR {int('lqr' in exp.parts)}",
         f"#define QUADX_HAS_NMPC {int('nmpc' in exp.parts)}",
+        f"#define QUADX_HAS_LINEAR_MPC {int('linear-mpc' in exp.parts)}",
         f'#define QUADX_DEFAULT_CONTROLLER "{"nmpc" if "nmpc" in exp.parts else "lqr"}"',
         "",
         f"/* The vehicle's parameter vector p, in this order: {', '.join(PARAM_NAMES)} (SI units). */",
@@ -256,6 +273,22 @@ def _header(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
             "void quadx_nmpc_free(quadx_nmpc *c);",
             "",
         ]
+    if exp.linear_mpc is not None:
+        st = exp.linear_mpc.settings
+        lines += [
+            f"#define QUADX_LINEAR_MPC_N {st.N} /* horizon, intervals of QUADX_DT */",
+            "",
+            "/* quadx_linear_mpc_step: one linear-MPC step (OSQP's generated embedded solver, warm-started",
+            " * from its previous solution), the same vectors as quadx.mpc.LinearMPC.",
+            " *   in  x      [12] measured state",
+            " *   in  x_ref  [12 x (QUADX_LINEAR_MPC_N + 1)] reference states at t + j QUADX_DT, one after the other",
+            " *   out u      [4] rotor speeds (rad/s), within [QUADX_OMEGA_MIN, QUADX_OMEGA_MAX]",
+            " * Returns nonzero if OSQP did not solve the QP. OSQP's workspace is global: one per program. */",
+            "int quadx_linear_mpc_step(const double x[12], const double x_ref[], double u[4]);",
+            "/* quadx_linear_mpc_reset: cold-start the solver and restore its initial rho. */",
+            "int quadx_linear_mpc_reset(void);",
+            "",
+        ]
     lines += ["#ifdef __cplusplus", "}", "#endif", "", "#endif /* QUADX_H */", ""]
     return "\n".join(lines)
 
@@ -281,9 +314,9 @@ def _source(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
         lines += [_wrapper(c_name, fun)[1], ""]
     lines += [
         "void quadx_figure8_reference(double t, double x_ref[12]) {",
-        f"    const double w = {_c(w)}; /* 2 pi / period, rad/s */",
-        f"    const double a_x = {_c(ref.amplitude_x)}, a_y = {_c(ref.amplitude_y)}; /* m */",
-        f"    const double c_x = {_c(cx)}, c_y = {_c(cy)}, c_z = {_c(cz)}; /* m */",
+        f"    const double w = {c_literal(w)}; /* 2 pi / period, rad/s */",
+        f"    const double a_x = {c_literal(ref.amplitude_x)}, a_y = {c_literal(ref.amplitude_y)}; /* m */",
+        f"    const double c_x = {c_literal(cx)}, c_y = {c_literal(cy)}, c_z = {c_literal(cz)}; /* m */",
         "    double s1 = sin(w * t), c1 = cos(w * t), s2 = sin(2.0 * w * t), c2 = cos(2.0 * w * t);",
         "    memset(x_ref, 0, 12 * sizeof(double));",
         "    x_ref[0] = c_x + a_x * s1;",
@@ -291,10 +324,14 @@ def _source(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
         "    x_ref[2] = c_z;",
         "    x_ref[3] = a_x * w * c1;",
         "    x_ref[4] = 2.0 * a_y * w * c2;",
-        f"    x_ref[8] = {_c(ref.psi)};",
+        f"    x_ref[8] = {c_literal(ref.psi)};",
         "}",
         "",
     ]
+    if exp.linear_mpc is not None:
+        from quadx.codegen._linear_mpc_c import linear_mpc_c_source
+
+        lines += [linear_mpc_c_source(exp.linear_mpc)]
     if exp.nmpc is not None:
         cg = exp.nmpc.function.name()
         lines += [
@@ -349,6 +386,32 @@ def _source(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
     return "\n".join(lines)
 
 
+#: Include flags of OSQP's generated solver (relative to the output directory).
+OSQP_INCLUDES: tuple[str, ...] = ("-Iosqp/inc/public", "-Iosqp/inc/private", "-Iosqp")
+
+
+def osqp_sources(exp: Export) -> list[Path]:
+    """The C files of OSQP's generated solver in ``exp`` (empty without the linear MPC).
+
+    Parameters
+    ----------
+    exp : Export
+        A generated export.
+    """
+    return [p for p in exp.osqp_files if p.suffix == ".c"]
+
+
+def osqp_objects(exp: Export) -> list[str]:
+    """Object paths (relative to the output directory) of :func:`osqp_sources`, as the Makefile names them.
+
+    Parameters
+    ----------
+    exp : Export
+        A generated export.
+    """
+    return [f"build/{p.relative_to(exp.out_dir).with_suffix('.o')}" for p in osqp_sources(exp)]
+
+
 def _prepare(out_dir) -> Path:
     if out_dir is None:
         raise ParameterError("out_dir is required: the C export never writes to the current directory")
@@ -366,7 +429,7 @@ def _prepare(out_dir) -> Path:
             target = out / name
             if target.is_file() and target.resolve().parent == out.resolve():
                 target.unlink()
-    for stale in ("build", "quadx_demo", "quadx_bench"):
+    for stale in ("build", "osqp", "quadx_demo", "quadx_bench"):
         target = out / stale
         if target.is_dir() and manifest.is_file():
             import shutil
@@ -442,6 +505,12 @@ def generate(
 
             nmpc_settings = replace(task_b_settings(), dt=dt)
         exp.nmpc = build_nmpc_step(params, nmpc_settings)
+    if "linear-mpc" in parts:
+        from quadx.codegen._linear_mpc_c import linear_mpc_controller, linear_mpc_settings, write_osqp
+
+        exp.linear_mpc = linear_mpc_controller(params, linear_mpc_settings(dt))
+        exp.osqp_files = write_osqp(exp.linear_mpc, out / "osqp")
+        exp.files += exp.osqp_files
     files = exp.files
     for part, funs in exp.casadi_functions().items():
         exp.sources[part] = _generate_casadi(out, f"quadx_{part}_gen", funs, files)
@@ -457,7 +526,15 @@ def generate(
         _write(out / "bench.c", _template("bench.c"), files)
         gen_objs = " ".join(f"build/{p.stem}.o" for p in exp.sources.values())
         libs = " ".join(f"build/lib{p.stem[: -len('_gen')]}.so" for p in exp.sources.values())
-        _write(out / "Makefile", _fill(_template("Makefile"), {"GEN_OBJS": gen_objs, "LIBS": libs}), files)
-    manifest = {"files": [f.name for f in files], "parts": list(parts), "dt": dt, "params": params.to_dict()}
+        osqp_objs = " ".join(osqp_objects(exp))
+        osqp_inc = " ".join(OSQP_INCLUDES) if exp.osqp_files else ""
+        values = {"GEN_OBJS": gen_objs, "LIBS": libs, "OSQP_OBJS": osqp_objs, "OSQP_INC": osqp_inc}
+        _write(out / "Makefile", _fill(_template("Makefile"), values), files)
+    manifest = {
+        "files": [f.name for f in files if f.parent == out],
+        "parts": list(parts),
+        "dt": dt,
+        "params": params.to_dict(),
+    }
     _write(out / MANIFEST, json.dumps(manifest, indent=2) + "\n", files)
     return exp

@@ -6,7 +6,9 @@ Three comparisons, each with the bar of the C-export issue:
   random inputs (relative error, infinity norm per output, <= 1e-12), and the typed C wrappers
   of ``quadx.c`` through ``ctypes`` against the same;
 * the C LQR law against :class:`quadx.linearize.LQRController`, the C NMPC step against the same
-  step Function evaluated by CasADi from Python, on the same inputs (rad/s, <= 1e-9);
+  step Function evaluated by CasADi from Python, on the same inputs, and the C linear MPC
+  (OSQP's embedded solver, through ``ctypes``) against :class:`quadx.mpc.LinearMPC` along the
+  same sequence of states (its warm start carries over) (rad/s, <= 1e-9);
 * the C closed loop (``quadx_demo``, plant = generated RK4) against
   :func:`quadx.sim.run_closed_loop` with the Python twins (max position difference, m, <= 1e-6).
 """
@@ -26,7 +28,7 @@ from quadx.codegen._compile import BuildResult
 from quadx.codegen._export import Export
 from quadx.codegen._nmpc_c import CodegenNMPC
 from quadx.errors import QuadxError
-from quadx.mpc import figure8_reference
+from quadx.mpc import figure8_reference, sample_reference
 from quadx.names import NU, NX
 from quadx.sim import run_closed_loop
 
@@ -217,6 +219,37 @@ def _check_nmpc(exp: Export, built: BuildResult, calls, outs) -> float:
     return worst
 
 
+def _python_linear_mpc(exp: Export, steps: int):
+    ref = figure8_reference()
+    ctrl = exp.linear_mpc
+    saved = ctrl.reference
+    ctrl.reference = ref
+    try:
+        return run_closed_loop(exp.params, ctrl, _task_b_x0(), steps * exp.dt, exp.dt, reference=ref)
+    finally:
+        ctrl.reference = saved
+
+
+def _check_linear_mpc(exp: Export, built: BuildResult, res) -> float:
+    """Replay the Python closed loop's states through ``quadx_linear_mpc_step`` (ctypes), in order."""
+    lib = ctypes.CDLL(str(built.libraries["all"]))
+    ptr = ctypes.POINTER(ctypes.c_double)
+    if lib.quadx_linear_mpc_reset() != 0:
+        raise QuadxError("quadx_linear_mpc_reset failed")
+    ref = figure8_reference()
+    offsets = exp.linear_mpc.settings.dt * np.arange(exp.linear_mpc.settings.N + 1)
+    worst = 0.0
+    for k in range(len(res.U)):
+        x = np.ascontiguousarray(res.X[k])
+        horizon = np.ascontiguousarray(sample_reference(ref, float(res.t[k]) + offsets).ravel())
+        u = np.zeros(NU)
+        flag = lib.quadx_linear_mpc_step(x.ctypes.data_as(ptr), horizon.ctypes.data_as(ptr), u.ctypes.data_as(ptr))
+        if flag != 0:
+            return float("inf")
+        worst = max(worst, float(np.max(np.abs(u - res.U[k]))))
+    return worst
+
+
 def _task_b_x0() -> np.ndarray:
     x0 = np.zeros(NX)
     x0[2] = 1.0
@@ -291,6 +324,11 @@ def verify(
         out.controllers["nmpc"] = _check_nmpc(exp, built, calls, outs)
         if "demo" in built.executables:
             out.closed_loop["nmpc"] = _check_closed_loop(built, "nmpc", res)
+    if exp.linear_mpc is not None:
+        res = _python_linear_mpc(exp, steps)
+        out.controllers["linear-mpc"] = _check_linear_mpc(exp, built, res)
+        if "demo" in built.executables:
+            out.closed_loop["linear-mpc"] = _check_closed_loop(built, "linear-mpc", res)
     if exp.lqr is not None and "demo" in built.executables:
         out.closed_loop["lqr"] = _check_closed_loop(built, "lqr", _python_lqr(exp, steps))
     out.verified = (

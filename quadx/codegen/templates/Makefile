@@ -12,7 +12,10 @@ GEN_WARNINGS = -Wall -Wextra -Wno-unused-parameter
 LDLIBS = -lm
 
 GEN_OBJS = @GEN_OBJS@
-OBJS = build/quadx.o $(GEN_OBJS)
+# OSQP's generated embedded solver (the linear MPC), when exported.
+OSQP_INC = @OSQP_INC@
+OSQP_OBJS = @OSQP_OBJS@
+OBJS = build/quadx.o $(GEN_OBJS) $(OSQP_OBJS)
 
 all: quadx_demo quadx_bench
 
@@ -24,8 +27,12 @@ build:
 build/%_gen.o: %_gen.c | build
 	$(CC) $(CFLAGS) -fPIC $(GEN_WARNINGS) -c $< -o $@
 
+build/osqp/%.o: osqp/%.c | build
+	mkdir -p $(dir $@)
+	$(CC) $(CFLAGS) -fPIC $(GEN_WARNINGS) $(OSQP_INC) -c $< -o $@
+
 build/%.o: %.c quadx.h | build
-	$(CC) $(CFLAGS) -fPIC $(WARNINGS) -c $< -o $@
+	$(CC) $(CFLAGS) -fPIC $(WARNINGS) $(OSQP_INC) -c $< -o $@
 
 quadx_demo: build/main.o $(OBJS)
 	$(CC) $(CFLAGS) $^ -o $@ $(LDLIBS)
