@@ -230,3 +230,23 @@ def test_other_spec_in_folder_is_refused(tmp_path):
     run_campaign(_spec(campaign={"name": "a", "samples": 1}, sweep={}), tmp_path / "x", workers=1, progress=False)
     with pytest.raises(ParameterError, match="another campaign"):
         run_campaign(_spec(campaign={"name": "b", "samples": 1}, sweep={}), tmp_path / "x", resume=True, progress=False)
+
+
+def test_nmpc_runs_do_not_depend_on_what_the_worker_flew_before():
+    from quadx.campaign import _execute
+
+    spec = spec_from_dict(
+        {
+            "campaign": {"samples": 2, "seed": 1},
+            "controller": {"name": "nmpc", "settings": {"N": 5, "compiled": False}},
+            "reference": {"name": "figure8"},
+            "simulation": {"dt": 0.05, "steps": 10},
+            "perturbation": {"m": 0.2, "c_T": 0.1},
+        }
+    )
+    first, second = spec.runs()
+    _execute._cached_case.cache_clear()
+    fresh = execute_run(second, keep_trajectory=True)["arrays"]["X"]
+    execute_run(first)
+    reused = execute_run(second, keep_trajectory=True)["arrays"]["X"]  # same controller, reset
+    np.testing.assert_array_equal(fresh, reused)
