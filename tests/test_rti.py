@@ -38,6 +38,20 @@ def test_iterated_to_convergence_it_is_the_ipopt_solution(crazyflie, rti):
     np.testing.assert_allclose(plan.X, nmpc.prediction.X, atol=1e-7)
 
 
+def test_near_a_rotor_limit_a_tight_qp_tolerance_reaches_the_ipopt_solution(crazyflie):
+    """The NMPC plans a rotor 35 rad/s below omega_max here; the barrier of a loose QP stays off it."""
+    ref = figure8_reference()
+    x = np.zeros(12)
+    x[[2, 6]] = [1.02, 0.05]
+    nmpc = NMPC(crazyflie, ref, settings=SETTINGS, fallback=None)
+    nmpc(0.3, x)
+    assert nmpc.prediction.U.max() > crazyflie.omega_max - 50
+    tight = RTI(crazyflie, ref, settings=SETTINGS, rti=RTISettings(qp_tol=1e-8), fallback=None)
+    np.testing.assert_allclose(tight.solve_sqp(0.3, x).U, nmpc.prediction.U, atol=1e-3)
+    loose = RTI(crazyflie, ref, settings=SETTINGS, fallback=None).solve_sqp(0.3, x)
+    assert 1.0 < np.abs(loose.U - nmpc.prediction.U).max() < 50.0
+
+
 def test_figure_eight_is_tracked_as_well_as_the_nmpc(crazyflie, rti):
     """Task B: RMSE within 10 % of the converged IPOPT NMPC's 0.0691 m, no fallbacks."""
     ref = figure8_reference()

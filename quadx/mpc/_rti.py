@@ -79,7 +79,9 @@ class RTISettings:
         QP tolerance: HPIPM's ``res_g_max``, ``res_b_max``, ``res_d_max`` and ``res_m_max``
         (stationarity, equality, inequality, complementarity), or OSQP's ``eps_abs`` and
         ``eps_rel``. 1e-4 lets HPIPM stop after 2 iterations on task B (3 at 1e-5, 4 at its
-        default) with the same closed-loop RMSE to 4 digits.
+        default) with the same closed-loop RMSE to 4 digits. The price is interior-point
+        conservatism next to a bound: a rotor speed planned 35 rad/s below omega_max comes out
+        about 28 rad/s lower at 1e-4 (0.6 at 1e-6, 5e-5 at 1e-8, with ``"speed_abs"``).
     qp_warm_start : bool
         Start HPIPM from the linearisation point (its ``warm_start``; one iteration fewer).
     qp_options : mapping
@@ -513,7 +515,9 @@ class RTI:
         """Iterate the SQP to convergence on a fixed state (no shifting); the converged plan.
 
         Starts from the current iterate (cold from ``x`` after :meth:`reset`). Converged when the
-        largest change of w (scaled units) is below ``tol``.
+        largest change of w (scaled units) is below ``tol``. Full Gauss-Newton steps, no line
+        search: from a poor start it may oscillate (it does from a cold start on the
+        Hummingbird), and it is as accurate as the QP (:attr:`RTISettings.qp_tol`).
 
         Raises
         ------
