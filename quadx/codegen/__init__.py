@@ -7,18 +7,20 @@ compiler or CasADi version, and rebuilds an entry that is corrupt.
 The export is three separate steps: :func:`generate` writes C into a required output directory
 (the model's Functions, the LQR law, an NMPC step, typed wrappers with a readable ``quadx.h``, an
 example closed loop and a Makefile); :func:`build` compiles it with the system compiler;
-:func:`verify` compares every generated function, both controllers and the C closed loop with
+:func:`verify` compares every generated function, the controllers and the C closed loops with
 their Python twins. The NMPC step is SQP (CasADi ``sqpmethod``) with the ``qrqp`` QP solver,
-generated as self-contained C (see :mod:`quadx.codegen._nmpc_c` for why).
+generated as self-contained C (see :mod:`quadx.codegen._nmpc_c` and ``docs/codegen.md`` for
+why); the linear MPC is OSQP's own generated embedded solver.
 
 What it ignores: the C code is double precision only; the LQR export covers rotor-speed designs
-(not the wrench form); the linear MPC (OSQP code generation) is not exported yet.
+(not the wrench form); one linear MPC per program (OSQP's workspace is global).
 """
 
 from quadx.codegen._build import DEFAULT_FLAGS, cache_dir, compile_function, find_compiler, generate_source
 from quadx.codegen._compile import BUILD_FLAGS, BuildResult, build
 from quadx.codegen._export import PARTS, Export, generate
 from quadx.codegen._functions import ExportedFunction, model_functions
+from quadx.codegen._linear_mpc_c import linear_mpc_controller, linear_mpc_functions, linear_mpc_settings
 from quadx.codegen._lqr_c import lqr_function
 from quadx.codegen._nmpc_c import CodegenNMPC, NMPCStep, build_nmpc_step, task_b_settings
 from quadx.codegen._verify import Verification, verify
@@ -40,6 +42,9 @@ __all__ = [
     "find_compiler",
     "generate",
     "generate_source",
+    "linear_mpc_controller",
+    "linear_mpc_functions",
+    "linear_mpc_settings",
     "lqr_function",
     "model_functions",
     "task_b_settings",

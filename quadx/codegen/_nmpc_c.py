@@ -9,6 +9,13 @@ one Lagrangian Hessian per interval, mapped over the horizon), so the generated 
 once and loops over the intervals: it compiles in seconds, where the derivative of the whole
 NLP as one straight line takes minutes at -O2.
 
+Why not HPIPM (``qpsol="hpipm"``, generated but linked against HPIPM/BLASFEO): CasADi's
+structure detection rejects this NLP (its first rows, x_0 = x(t), read as a stage 0 without
+states); with x_0 fixed by bounds instead HPIPM reaches the same optimum, but its QP solutions
+are less accurate than the SQP tolerances, so ``sqpmethod`` stops with
+``Search_Direction_Becomes_Too_Small`` (a "failed" solve with the right answer). See
+``docs/codegen.md``.
+
 The exported Function ``quadx_cg_nmpc_step(x, x_ref, w, lam_x, lam_g, warm)`` does the whole
 step: it shifts the previous primal-dual solution by one interval (or, with ``warm = 0``, starts
 cold from the measured state at hover inputs), solves, and returns the first rotor command with
