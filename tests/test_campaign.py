@@ -56,7 +56,7 @@ def test_pool_and_dask_local_cluster_give_identical_results(tmp_path):
     spec = _spec()
     assert spec.n_runs == 8
     pool = run_campaign(spec, tmp_path / "pool", workers=2, progress=False)
-    dask = run_campaign(spec, tmp_path / "dask", workers=2, local_cluster=True, progress=False)
+    dask = run_campaign(spec, tmp_path / "dask", workers=2, local_cluster=True, chunk=3, progress=False)
     assert (pool.backend, dask.backend) == ("process-pool", "dask-local-cluster")
     assert pool.executed == dask.executed == 8 and pool.succeeded == 8
     a, b = _comparable(tmp_path / "pool"), _comparable(tmp_path / "dask")

@@ -20,7 +20,7 @@ from quadx.campaign._execute import build_controller, build_reference, check_con
 from quadx.campaign._figures import report_figures
 from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state, wind_step
 from quadx.campaign._report import CampaignReport, summarize
-from quadx.campaign._runner import CampaignRun, run_campaign
+from quadx.campaign._runner import CampaignRun, execute_chunk, run_campaign
 from quadx.campaign._spec import (
     CONTROLLER_NAMES,
     PERTURBABLE,
@@ -48,6 +48,7 @@ __all__ = [
     "build_controller",
     "build_reference",
     "check_config",
+    "execute_chunk",
     "execute_run",
     "fly_disturbed",
     "initial_state",

@@ -31,7 +31,7 @@ from quadx.campaign._spec import CampaignSpec, RunSpec
 from quadx.campaign._store import ResultStore
 from quadx.errors import ParameterError
 
-__all__ = ["CampaignRun", "run_campaign"]
+__all__ = ["CampaignRun", "execute_chunk", "run_campaign"]
 
 
 @dataclass(frozen=True)
@@ -108,7 +108,16 @@ def _lost(run: RunSpec, exc: BaseException) -> dict[str, Any]:
     }
 
 
-def _inline(todo: list[RunSpec], stack: ExitStack, workers: int) -> Iterator[dict[str, Any]]:
+def execute_chunk(runs: list[RunSpec]) -> list[dict[str, Any]]:
+    """Fly several runs in one task (see ``chunk`` of :func:`run_campaign`); their records."""
+    return [execute_run(run) for run in runs]
+
+
+def _chunks(todo: list[RunSpec], chunk: int) -> list[list[RunSpec]]:
+    return [todo[i : i + chunk] for i in range(0, len(todo), chunk)]
+
+
+def _inline(todo: list[RunSpec], stack: ExitStack, workers: int, chunk: int) -> Iterator[dict[str, Any]]:
     for run in todo:
         yield execute_run(run)
 
@@ -125,18 +134,25 @@ def _mp_context() -> multiprocessing.context.BaseContext:
     return ctx
 
 
-def _pool(todo: list[RunSpec], stack: ExitStack, workers: int) -> Iterator[dict[str, Any]]:
+def _pool(todo: list[RunSpec], stack: ExitStack, workers: int, chunk: int) -> Iterator[dict[str, Any]]:
     ctx = _mp_context()
     pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers, mp_context=ctx))
     stack.callback(pool.shutdown, wait=False, cancel_futures=True)
-    futures = {pool.submit(execute_run, run): run for run in todo}
+    futures = {pool.submit(execute_chunk, runs): runs for runs in _chunks(todo, chunk)}
     for fut in as_completed(futures):
         exc = fut.exception()
-        yield _lost(futures[fut], exc) if exc is not None else fut.result()
+        yield from ([_lost(r, exc) for r in futures[fut]] if exc is not None else fut.result())
 
 
 def _dask(
-    todo: list[RunSpec], stack: ExitStack, workers: int, *, scheduler: str | None, name: str, info: dict[str, Any]
+    todo: list[RunSpec],
+    stack: ExitStack,
+    workers: int,
+    chunk: int,
+    *,
+    scheduler: str | None,
+    name: str,
+    info: dict[str, Any],
 ) -> Iterator[dict[str, Any]]:
     from dask.distributed import Client, LocalCluster
     from dask.distributed import as_completed as dask_as_completed
@@ -155,15 +171,16 @@ def _dask(
     info["workers"] = len(client.scheduler_info().get("workers", {}))
     token = uuid.uuid4().hex[:8]
     futures = {}
-    for run in todo:
-        fut = client.submit(execute_run, run, key=f"quadx-{name}-{run.run_id}-{token}", pure=False)
-        futures[fut] = run
+    for runs in _chunks(todo, chunk):
+        fut = client.submit(execute_chunk, runs, key=f"quadx-{name}-{runs[0].run_id}-{token}", pure=False)
+        futures[fut] = runs
     stack.callback(lambda: client.cancel([f for f in futures if not f.done()]))
     for fut in dask_as_completed(list(futures)):
         if fut.status == "finished":
-            yield fut.result()
+            yield from fut.result()
         else:
-            yield _lost(futures[fut], fut.exception())
+            exc = fut.exception()
+            yield from (_lost(r, exc) for r in futures[fut])
         fut.release()
 
 
@@ -176,6 +193,7 @@ def run_campaign(
     local_cluster: bool = False,
     resume: bool = False,
     retry_errors: bool = False,
+    chunk: int = 1,
     progress: bool = True,
     on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> CampaignRun:
@@ -197,6 +215,11 @@ def run_campaign(
         Continue a folder of the same spec, skipping its finished runs.
     retry_errors : bool
         With ``resume``, fly again the runs recorded as errors.
+    chunk : int
+        Runs per task sent to a worker (pool or Dask). 1 (default): each run is recorded the
+        moment it finishes. Larger chunks cut the per-task overhead of short runs (a few ms
+        each); a run is then recorded when its chunk finishes, so an interruption loses at most
+        the chunks in flight.
     progress : bool
         Progress bar (runs) on stderr.
     on_record : callable, optional
@@ -214,8 +237,9 @@ def run_campaign(
     """
     if scheduler is not None and local_cluster:
         raise ParameterError("give a Dask scheduler address or local_cluster=True, not both")
-    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
-        raise ParameterError(f"workers must be a positive integer, got {workers!r}")
+    for key, value in (("workers", workers), ("chunk", chunk)):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, int) or value < 1):
+            raise ParameterError(f"{key} must be a positive integer, got {value!r}")
     t0 = time.perf_counter()
     n_workers = workers or os.cpu_count() or 1
     counts = {"ok": 0, "diverged": 0, "error": 0}
@@ -229,11 +253,11 @@ def run_campaign(
         todo = [r for r in runs if r.run_id not in done]
         if scheduler is not None or local_cluster:
             backend = "dask" if scheduler is not None else "dask-local-cluster"
-            results = _dask(todo, stack, n_workers, scheduler=scheduler, name=spec.name, info=info)
+            results = _dask(todo, stack, n_workers, chunk, scheduler=scheduler, name=spec.name, info=info)
         elif n_workers == 1 or len(todo) <= 1:
-            backend, results = "inline", _inline(todo, stack, n_workers)
+            backend, results = "inline", _inline(todo, stack, n_workers, chunk)
         else:
-            backend, results = "process-pool", _pool(todo, stack, min(n_workers, len(todo)))
+            backend, results = "process-pool", _pool(todo, stack, min(n_workers, len(todo)), chunk)
         bar = None
         if progress:
             from tqdm import tqdm

@@ -34,6 +34,9 @@ def add_parser(sub) -> None:
     where.add_argument("--local-cluster", action="store_true", help="run on a Dask LocalCluster of --workers")
     r.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: all cores)")
     r.add_argument("--resume", action="store_true", help="continue DIR, skipping its finished runs")
+    r.add_argument(
+        "--chunk", type=int, default=1, metavar="K", help="runs per worker task (default 1; more for very short runs)"
+    )
     r.add_argument("--retry-errors", action="store_true", help="with --resume, fly again the runs that raised")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
     r.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -61,6 +64,7 @@ def run_run(args: argparse.Namespace) -> int:
             local_cluster=args.local_cluster,
             resume=args.resume,
             retry_errors=args.retry_errors,
+            chunk=args.chunk,
             progress=not args.no_progress,
         )
     except KeyboardInterrupt:
