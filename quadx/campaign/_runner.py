@@ -136,8 +136,8 @@ def _mp_context() -> multiprocessing.context.BaseContext:
 
 def _pool(todo: list[RunSpec], stack: ExitStack, workers: int, chunk: int) -> Iterator[dict[str, Any]]:
     ctx = _mp_context()
-    pool = stack.enter_context(ProcessPoolExecutor(max_workers=workers, mp_context=ctx))
-    stack.callback(pool.shutdown, wait=False, cancel_futures=True)
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    stack.callback(pool.shutdown, wait=True, cancel_futures=True)  # joins its manager thread too
     futures = {pool.submit(execute_chunk, runs): runs for runs in _chunks(todo, chunk)}
     for fut in as_completed(futures):
         exc = fut.exception()
