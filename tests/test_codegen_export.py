@@ -169,3 +169,16 @@ def test_cli_json(tmp_path, capsys):
     ):
         assert key in report
     assert report["compiled"] is False and any(f.endswith("quadx.h") for f in report["files"])
+
+
+def test_rebuild_in_same_process_never_loads_the_stale_library(tmp_path, crazyflie, hummingbird):
+    x, u = np.zeros(12), np.full(4, 500.0)
+    for params in (crazyflie, hummingbird):
+        exp = generate(tmp_path, params, what=("model",))
+        built = build(exp)
+        rk4 = next(e for e in exp.functions if e.key == "rk4_step")
+        ext = ca.external(rk4.cg_name, str(built.libraries["model"]))
+        np.testing.assert_array_equal(np.asarray(ext(x, u)), np.asarray(rk4.function(x, u)))
+        lib = ctypes.CDLL(str(built.libraries["all"]))
+        p = (ctypes.c_double * 9).in_dll(lib, "quadx_p")
+        np.testing.assert_array_equal(np.array(p[:]), params.as_vector())

@@ -71,10 +71,10 @@ def run(args: argparse.Namespace) -> int:
             f"compiled in {report['compile_s']:.1f} s, {report['warnings_project']} warnings in quadx's files", file=out
         )
     if args.verify:
-        print(f"model functions, largest relative error   {report['max_rel_error_functions']:.3g}", file=out)
+        print(f"{'model functions':23s} largest relative error {report['max_rel_error_functions']:.3g}", file=out)
         for name, err in report["controller_errors"].items():
-            print(f"controller {name:5s} largest |u_C - u_py|    {err:.3g} rad/s", file=out)
+            print(f"{'controller ' + name:23s} largest |u_C - u_py|   {err:.3g} rad/s", file=out)
         for name, cl in report["closed_loop"].items():
-            print(f"closed loop {name:5s} max position diff     {cl['max_position_diff_m']:.3g} m", file=out)
+            print(f"{'closed loop ' + name:23s} max position diff      {cl['max_position_diff_m']:.3g} m", file=out)
         print("verified" if report["verified"] else "NOT verified: a difference exceeds its bar", file=out)
     return code

@@ -2,12 +2,15 @@
 
 The same commands as the export's ``Makefile`` (objects in ``build/``, CasADi's files with
 ``-Wno-unused-parameter``, as OSQP's, quadx's own files with plain ``-Wall -Wextra``), run as argument lists,
-two at a time. Every build starts from an empty ``build/`` folder, so no stale object or library
-is ever linked or loaded. Warnings are collected per file: the files quadx writes must have none.
+two at a time. Every build starts from an empty ``build/`` folder, so no stale object is ever
+linked, and the shared libraries carry a hash of their sources in their names, so no stale
+library is ever loaded (the dynamic loader reuses a library already loaded from the same path).
+Warnings are collected per file: the files quadx writes must have none.
 """
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import os
 import shutil
@@ -137,14 +140,20 @@ def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None
         if lines:
             res.warnings[name] = lines
     res.project_warnings = sum(len(res.warnings.get(p.name, [])) for p in own)
+    # Libraries are named after a hash of every source and the flags: a process that has loaded
+    # one export's library (dlopen caches by path) never gets it back for another export.
+    digest = hashlib.sha256(" ".join(flags).encode())
+    for src in sorted(gen + osqp + own):
+        digest.update(src.read_bytes())
+    tag = digest.hexdigest()[:12]
     links = []
     for part, src in exp.sources.items():
-        lib = bdir / f"lib{src.stem[: -len('_gen')]}.so"
+        lib = bdir / f"lib{src.stem[: -len('_gen')]}-{tag}.so"
         links.append((part, [cc, "-shared", str(bdir / f"{src.stem}.o"), "-o", str(lib), "-lm"]))
         res.libraries[part] = lib
     objs = [str(bdir / "quadx.o")] + [str(obj[p]) for p in gen + osqp]
-    links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / "libquadx.so"), "-lm"]))
-    res.libraries["all"] = bdir / "libquadx.so"
+    links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / f"libquadx-{tag}.so"), "-lm"]))
+    res.libraries["all"] = bdir / f"libquadx-{tag}.so"
     for name, prog in (("demo", "main"), ("bench", "bench")):
         if (out / f"{prog}.c").is_file():
             exe = out / f"quadx_{name}"

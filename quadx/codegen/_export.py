@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import re
+import shutil
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -429,14 +430,12 @@ def _prepare(out_dir) -> Path:
             target = out / name
             if target.is_file() and target.resolve().parent == out.resolve():
                 target.unlink()
-    for stale in ("build", "osqp", "quadx_demo", "quadx_bench"):
-        target = out / stale
-        if target.is_dir() and manifest.is_file():
-            import shutil
-
-            shutil.rmtree(target)
-        elif target.is_file():
-            target.unlink()
+        for stale in ("build", "osqp", "quadx_demo", "quadx_bench"):
+            target = out / stale
+            if target.is_dir():
+                shutil.rmtree(target)
+            elif target.is_file():
+                target.unlink()
     return out
 
 
