@@ -200,6 +200,17 @@ def test_example_specs_load():
     assert lqr.n_runs == 200 and lqr.data["simulation"] == {"dt": 0.05, "steps": 60, "plant": "rk4", "substeps": 1}
 
 
+def test_sweeping_duration_or_dt_sets_the_steps():
+    spec = spec_from_dict(
+        {
+            "simulation": {"dt": 0.05, "duration": 2.0},
+            "sweep": {"simulation.dt": [0.05, 0.01], "simulation.duration": [1.0, 2.0]},
+        }
+    )
+    steps = [(r.config["simulation"]["dt"], r.config["simulation"]["steps"]) for r in spec.runs()]
+    assert steps == [(0.05, 20), (0.05, 40), (0.01, 100), (0.01, 200)]
+
+
 @pytest.mark.parametrize(
     ("table", "bad", "match"),
     [

@@ -171,6 +171,9 @@ class CampaignSpec:
             config = copy.deepcopy(base)
             for path, value in point.items():
                 _set_path(config, path, value)
+            sim = config["simulation"]
+            if "duration" in sim:
+                sim["steps"] = max(1, round(float(sim["duration"]) / float(sim["dt"])))
             for s in range(self.samples):
                 out.append(
                     RunSpec(
@@ -244,6 +247,8 @@ def _check_simulation(data: Mapping[str, Any]) -> dict[str, Any]:
     if isinstance(substeps, bool) or not isinstance(substeps, int) or substeps < 1:
         raise _err("simulation", f"substeps must be a positive integer, got {substeps!r}")
     out = {"dt": dt, "steps": steps, "plant": plant, "substeps": substeps}
+    if "duration" in sim:
+        out["duration"] = float(sim["duration"])  # steps follow it when dt or duration is swept
     if "x0" in sim:
         out["x0"] = _vector(sim, "x0", "simulation", 12, [0.0] * 12)
     return out
