@@ -10,9 +10,10 @@ once and loops over the intervals: it compiles in seconds, where the derivative 
 NLP as one straight line takes minutes at -O2.
 
 Why not HPIPM (``qpsol="hpipm"``, generated but linked against HPIPM/BLASFEO): CasADi's
-structure detection rejects this NLP (its first rows, x_0 = x(t), read as a stage 0 without
-states); with x_0 fixed by bounds instead HPIPM reaches the same optimum, but its QP solutions
-are less accurate than the SQP tolerances, so ``sqpmethod`` stops with
+interface wants constraints ordered [gap0 lincon0 gap1 ...] and its structure detection rejects
+this NLP, whose first rows are the initial-state equality x_0 = x(t); with x_0 fixed by bounds
+instead HPIPM reaches the same optimum, but its QP solutions are less accurate than the SQP
+tolerances, so ``sqpmethod`` stops with
 ``Search_Direction_Becomes_Too_Small`` (a "failed" solve with the right answer). See
 ``docs/codegen.md``.
 
