@@ -261,3 +261,22 @@ def test_nmpc_runs_do_not_depend_on_what_the_worker_flew_before():
     execute_run(first)
     reused = execute_run(second, keep_trajectory=True)["arrays"]["X"]  # same controller, reset
     np.testing.assert_array_equal(fresh, reused)
+
+
+def test_disturbed_plant_without_disturbance_is_the_runner_and_wind_pushes(crazyflie):
+    from quadx.campaign import Disturbance, fly_disturbed
+    from quadx.linearize import LQRController, design_lqr
+    from quadx.sim import hover_reference, run_closed_loop
+
+    ref = hover_reference((0.0, 0.0, 1.0))
+    ctrl = LQRController(design_lqr(crazyflie), reference=ref)
+    x0 = np.zeros(12)
+    x0[2] = 1.0
+    x0[0] = 0.2
+    rng = np.random.default_rng(0)
+    calm = fly_disturbed(crazyflie, ctrl, x0, 100, 0.02, reference=ref, disturbance=Disturbance(), rng=rng)
+    plain = run_closed_loop(crazyflie, ctrl, x0, 2.0, 0.02, reference=ref)
+    np.testing.assert_array_equal(calm.X, plain.X)
+    windy = Disturbance(wind_force_N=(0.0, 0.02, 0.0))
+    res = fly_disturbed(crazyflie, ctrl, x0, 300, 0.02, reference=ref, disturbance=windy, rng=rng)
+    assert res.X[-1, 1] > 0.01 and abs(res.X[-1, 0]) < 0.01  # pushed along +y, x still held

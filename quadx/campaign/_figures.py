@@ -5,7 +5,6 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-from matplotlib.ticker import NullFormatter, ScalarFormatter
 
 from quadx.campaign._report import CampaignReport
 
@@ -50,6 +49,8 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
     fmt : str
         Image format (``"png"``, ``"pdf"``, ``"svg"``).
     """
+    from matplotlib.ticker import NullFormatter, ScalarFormatter
+
     from quadx.viz import new_figure, save_figure
 
     directory = Path(directory)

@@ -28,6 +28,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from quadx.errors import ParameterError
 from quadx.model import THETA_LIMIT, Method, build_model, check_state, make_step
 from quadx.names import NP, NU, NX, PARAM_INDEX, STATE_INDEX
 from quadx.params import QuadParams
@@ -240,6 +241,7 @@ def fly_disturbed(
     wind = disturbance.wind_sequence(n_steps, dt, rng)
     noise = disturbance.rotor_noise_std_rad_s * rng.standard_normal((n_steps, NU))
     lo, hi = params.omega_min, params.omega_max
+    slack = 1e-9 * max(1.0, hi if math.isfinite(hi) else lo)  # as quadx.sim.run_closed_loop
     t = np.arange(n_steps + 1) * dt
     X, U, X_ref = np.empty((n_steps + 1, NX)), np.empty((n_steps, NU)), np.empty((n_steps + 1, NX))
     X[0] = x
@@ -250,7 +252,12 @@ def fly_disturbed(
         X_ref[k] = reference(float(t[k]))
         u = np.asarray(controller(float(t[k]), X[k].copy()), dtype=float)
         if u.shape != (NU,) or not np.isfinite(u).all():
-            raise ValueError(f"controller returned {u!r} at step {k} (t = {t[k]:g} s): need 4 finite rotor speeds")
+            raise ParameterError(f"controller returned {u!r} at step {k} (t = {t[k]:g} s): need 4 finite rotor speeds")
+        if (u < lo - slack).any() or (u > hi + slack).any():
+            raise ParameterError(
+                f"controller commanded {u.tolist()} rad/s at step {k} (t = {t[k]:g} s), outside "
+                f"[omega_min, omega_max] = [{lo:g}, {hi:g}]"
+            )
         U[k] = u
         rec = getattr(controller, "last_step", None)
         records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
