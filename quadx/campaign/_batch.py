@@ -284,6 +284,13 @@ def simulate_batch(
     ------
     ParameterError
         Bad shapes, a non-finite or singular state, rotor speeds outside the limits.
+
+    Examples
+    --------
+    >>> p = QuadParams.preset("crazyflie")
+    >>> res = simulate_batch(p, np.zeros((3, 12)), np.full((10, 4), p.omega_h), 0.01, compiled=False)
+    >>> res.X.shape, float(abs(res.X).max()) < 1e-12, res.diverged.tolist()
+    ((3, 11, 12), True, [False, False, False])
     """
     if method not in METHODS or method == "cvodes":
         raise ParameterError(f"method must be 'rk4' or 'euler', got {method!r}")

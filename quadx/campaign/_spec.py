@@ -311,6 +311,13 @@ def spec_from_dict(data: Mapping[str, Any], *, base_dir: Path | None = None) -> 
     ------
     ParameterError
         An unknown table or key, or a bad value; the message names it.
+
+    Examples
+    --------
+    >>> sweep = {"controller.settings.yaw_scheduling": [True, False]}
+    >>> spec = spec_from_dict({"campaign": {"samples": 4}, "sweep": sweep})
+    >>> spec.n_runs, spec.runs()[5].run_id, spec.runs()[5].sweep
+    (8, '001-0001', {'controller.settings.yaw_scheduling': False})
     """
     _check_tables(data)
     camp = dict(data.get("campaign", {}))
