@@ -23,6 +23,7 @@ _MODULES: tuple[str, ...] = (
     "quadx.bench._nmpc",
     "quadx.bench._fast_mpc",
     "quadx.bench._batch",
+    "quadx.bench._campaign",
     "quadx.bench._codegen",
 )
 
