@@ -85,3 +85,11 @@ def test_batch_flags_diverged_vehicles(crazyflie):
     U[1, :, [0, 1]] += 300.0  # front rotors faster: a hard pitch: this one reaches the Euler singularity
     res = simulate_batch(crazyflie, x0, U, DT)
     assert res.diverged.tolist() == [False, True, False]
+
+
+def test_sim_batch_benchmark_quick():
+    from quadx.bench import run_benchmarks
+
+    (res,) = run_benchmarks(["sim/batch"], quick=True)["results"]
+    assert res["name"] == "sim/batch" and res["vehicle_steps_per_s"] > 0
+    assert set(res["baselines"]) >= {"one_thread_vehicle_steps_per_s", "lqr_closed_loop_vehicle_steps_per_s"}

@@ -280,3 +280,10 @@ def test_disturbed_plant_without_disturbance_is_the_runner_and_wind_pushes(crazy
     windy = Disturbance(wind_force_N=(0.0, 0.02, 0.0))
     res = fly_disturbed(crazyflie, ctrl, x0, 300, 0.02, reference=ref, disturbance=windy, rng=rng)
     assert res.X[-1, 1] > 0.01 and abs(res.X[-1, 0]) < 0.01  # pushed along +y, x still held
+
+
+def test_campaign_benchmark_quick():
+    from quadx.bench import run_benchmarks
+
+    (res,) = run_benchmarks(["campaign/lqr-robustness"], quick=True)["results"]
+    assert res["runs"] == 40 and res["runs_per_s_1_workers"] > 0 and res["runs_per_s_2_workers"] > 0
