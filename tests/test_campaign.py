@@ -170,6 +170,8 @@ def test_run_that_raises_is_recorded_as_failed(tmp_path, capsys):
     assert errors and res.errors == len(errors) < 8
     for r in errors:
         assert "ParameterError" in r["error"] and "theta" in r["error"] and "Traceback" in r["traceback"]
+    again = run_campaign(spec, tmp_path / "f", workers=1, resume=True, retry_errors=True, progress=False)
+    assert again.executed == again.errors == len(errors) and len(read_index(tmp_path / "f")) == 8
     assert main(["campaign", "report", str(tmp_path / "f"), "--json", "--no-figures"]) == 0
     report = json.loads(capsys.readouterr().out)
     assert report["runs"] == 8 and report["failed"] >= len(errors) and report["errors"] == len(errors)
