@@ -58,19 +58,24 @@ class NMPCStep:
     ----------
     function : casadi.Function
         ``(x (12), x_ref (12 x N+1), w (n_w), lam_x (n_w), lam_g (n_g), warm) ->
-        (u (4), w_next, lam_x_next, lam_g_next)``.
+        (u (4), w_next, lam_x_next, lam_g_next, defect)``; ``defect`` is the largest constraint
+        violation of the returned plan (shooting gaps and initial state, scaled units).
     ocp : ShootingNLP
         The NLP it solves.
     settings : NMPCSettings
         Horizon, sample time, weights.
     max_iter : int
         SQP iteration limit per step.
+    max_defect : float
+        A step whose plan violates the constraints by more than this (``defect`` output) counts
+        as failed (the generated C returns nonzero).
     """
 
     function: ca.Function
     ocp: ShootingNLP
     settings: NMPCSettings
     max_iter: int
+    max_defect: float = 1e-6
 
     @property
     def N(self) -> int:
@@ -177,13 +182,17 @@ def build_nmpc_step(
         lbg=0,
         ubg=0,
     )
-    u = ca.fmin(ca.fmax(ocp.omega_h + ocp.u_scale * sol["x"][NX:NZ], params.omega_min), params.omega_max)
+    w_opt = sol["x"]
+    u = ca.fmin(ca.fmax(ocp.omega_h + ocp.u_scale * w_opt[NX:NZ], params.omega_min), params.omega_max)
+    Z = ca.reshape(w_opt[: N * NZ], NZ, N)
+    gaps = ocp.shoot.map(N)(Z[:NX, :], Z[NX:, :]) - ca.horzcat(Z[:NX, 1:], w_opt[N * NZ :])
+    defect = ca.fmax(ca.norm_inf(gaps), ca.norm_inf(w_opt[:NX] - xs))
     function = ca.Function(
         name,
         [x, x_ref, w, lam_x, lam_g, warm],
-        [u, sol["x"], sol["lam_x"], sol["lam_g"]],
+        [u, w_opt, sol["lam_x"], sol["lam_g"], defect],
         ["x", "x_ref", "w", "lam_x", "lam_g", "warm"],
-        ["u", "w_next", "lam_x_next", "lam_g_next"],
+        ["u", "w_next", "lam_x_next", "lam_g_next", "defect"],
     )
     return NMPCStep(function=function, ocp=ocp, settings=local, max_iter=max_iter)
 
@@ -212,7 +221,8 @@ class CodegenNMPC:
     Attributes
     ----------
     last_step : StepRecord
-        ``solve_s`` of the Function call; ``success`` False if the command is not finite.
+        ``solve_s`` of the Function call; ``success`` False (the next step starts cold) if the
+        command is not finite or the plan's ``defect`` exceeds ``step.max_defect``, as in C.
     """
 
     def __init__(self, step: NMPCStep, reference: Callable[[float], np.ndarray], *, function=None) -> None:
@@ -239,10 +249,11 @@ class CodegenNMPC:
         x = check_state(x, name="x")
         X_ref = sample_reference(self.reference, float(t) + self._offsets)
         t0 = time.perf_counter()
-        u, w, lam_x, lam_g = self.function(x, X_ref.T, self._w, self._lam_x, self._lam_g, self._warm)
+        u, w, lam_x, lam_g, defect = self.function(x, X_ref.T, self._w, self._lam_x, self._lam_g, self._warm)
         solve_s = time.perf_counter() - t0
         u = np.asarray(u, dtype=float).ravel()
-        ok = bool(np.isfinite(u).all())
+        defect = float(defect)
+        ok = bool(np.isfinite(u).all()) and defect <= self.step.max_defect
         if ok:
             self._w = np.asarray(w, dtype=float).ravel()
             self._lam_x = np.asarray(lam_x, dtype=float).ravel()
@@ -250,5 +261,6 @@ class CodegenNMPC:
             self._warm = 1.0
         else:
             self._warm = 0.0
-        self.last_step = StepRecord(status="ok" if ok else "non-finite", success=ok, solve_s=solve_s)
+        status = "ok" if ok else ("non-finite" if not np.isfinite(u).all() else f"defect {defect:.3g}")
+        self.last_step = StepRecord(status=status, success=ok, solve_s=solve_s, extra={"defect": defect})
         return u
