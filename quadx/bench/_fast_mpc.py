@@ -9,11 +9,13 @@ the preparation (shift, linearisation, QP assembly) plus the feedback (QP solve)
 MPC the QP vector update plus the OSQP solve. ``call_median_ms`` is the whole controller call
 (reference sampling and its thrust check, bookkeeping). The time split:
 
-- RTI: ``prepare_median_ms`` (linearisation and QP assembly, one compiled Function),
-  ``feedback_median_ms`` (the HPIPM call); within it, ``qp_setup_median_ms`` is the same call
-  allowed zero interior-point iterations (CasADi's interface copying the QP into HPIPM's
-  structures and creating its workspace), ``qp_ms_per_iteration`` the rest
-  divided by the iterations.
+- RTI (QP by HPIPM called directly): ``prepare_median_ms`` (shift, linearisation and QP
+  assembly, one compiled Function), ``feedback_median_ms`` (the QP), split into
+  ``qp_copy_median_ms`` (the stage data into HPIPM's structures) and ``qp_solve_median_ms``
+  (interior-point iterations and the solution read-out). ``baselines`` has the same RTI with
+  CasADi's hpipm plugin (``hpipm_plugin_*``; ``hpipm_plugin_qp_setup_median_ms`` is the plugin
+  call allowed zero iterations: copying the QP and creating HPIPM's workspace, on every call) and
+  with its OSQP plugin (``osqp_plugin_*``).
 - Linear MPC: ``linearisation_ms`` (once, at construction: Jacobians and ``c2d``),
   ``qp_update_median_ms`` (q, l, u into OSQP), ``qp_solve_median_ms``.
 """
@@ -64,7 +66,7 @@ def _run(params, controller, reference, x0, steps) -> tuple[dict, list]:
 
 def _qp_setup_ms(rti: RTI, repeat: int = 200) -> float:
     """Median time of the feedback call allowed zero HPIPM iterations, on the last QP, ms."""
-    fns = build_rti_functions(rti.ocp, rti.settings.N, RTISettings(qp_max_iter=0), compiled=False)
+    fns = build_rti_functions(rti.ocp, rti.settings.N, RTISettings(qp_solver="hpipm", qp_max_iter=0), compiled=False)
     b = rti._buf
     fbuf, trigger = fns.feedback.buffer()
     out = [np.zeros(rti.ocp.n_w), np.zeros(1), np.zeros(b.lam_a.size), np.zeros(rti.ocp.n_w)]
@@ -88,7 +90,6 @@ def _rti_task(name: str, quick: bool) -> dict:
     rti = RTI(params, reference, settings=_settings(), fallback="lqr")
     build_s = time.perf_counter() - t0
     figures, records = _run(params, rti, reference, x0, steps)
-    iters = float(np.mean([r.iterations for r in records]))
     figures.update(
         build_s=build_s,
         compiled=rti.functions.compiled,
@@ -98,17 +99,26 @@ def _rti_task(name: str, quick: bool) -> dict:
         prepare_median_ms=_median_ms(records, "prepare_s"),
         feedback_median_ms=_median_ms(records, "feedback_s"),
     )
+    if "qp_copy_s" in records[0].extra:
+        figures.update(
+            qp_copy_median_ms=_median_ms(records, "qp_copy_s"), qp_solve_median_ms=_median_ms(records, "qp_solve_s")
+        )
     if name == "b":
-        setup = _qp_setup_ms(rti)
-        figures["qp_setup_median_ms"] = setup
-        figures["qp_ms_per_iteration"] = (figures["feedback_median_ms"] - setup) / max(iters, 1.0)
-        osqp = RTI(params, reference, settings=_settings(), rti=RTISettings(qp_solver="osqp", qp_max_iter=4000))
-        base = _figures(params, osqp, reference, x0, steps)
-        figures["baselines"] = {
-            "osqp_qp_median_ms": base["median_ms"],
-            "osqp_qp_p90_ms": base["p90_ms"],
-            "osqp_qp_rmse_m": base["rmse_m"],
-        }
+        baselines = {}
+        for solver in ("hpipm", "osqp"):
+            other = RTI(params, reference, settings=_settings(), rti=RTISettings(qp_solver=solver, qp_max_iter=4000))
+            base, recs = _run(params, other, reference, x0, steps)
+            baselines.update({
+                f"{solver}_plugin_median_ms": base["median_ms"],
+                f"{solver}_plugin_p90_ms": base["p90_ms"],
+                f"{solver}_plugin_rmse_m": base["rmse_m"],
+            })  # fmt: skip
+            if base["mean_iterations"] >= 0:  # the OSQP plugin reports no iteration count
+                baselines[f"{solver}_plugin_mean_iterations"] = base["mean_iterations"]
+            if solver == "hpipm":
+                baselines["hpipm_plugin_feedback_median_ms"] = _median_ms(recs, "feedback_s")
+                baselines["hpipm_plugin_qp_setup_median_ms"] = _qp_setup_ms(other)
+        figures["baselines"] = baselines
     return figures
 
 

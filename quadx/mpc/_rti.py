@@ -46,6 +46,7 @@ import numpy as np
 from quadx.errors import CompileError, ParameterError
 from quadx.model import check_state
 from quadx.mpc._fallback import PlanFallback
+from quadx.mpc._hpipm import HpipmOCP, hpipm_available
 from quadx.mpc._nmpc import NMPCPrediction, lqr_terminal_cost
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
@@ -58,7 +59,8 @@ __all__ = ["RTI", "RTIFunctions", "RTISettings", "build_rti_functions"]
 
 log = logging.getLogger(__name__)
 
-QPSolver = Literal["hpipm", "osqp"]
+QPSolver = Literal["hpipm-direct", "hpipm", "osqp"]
+_QP_SOLVERS = ("hpipm-direct", "hpipm", "osqp")
 _MODES = ("speed_abs", "speed", "balance", "robust")
 
 
@@ -68,9 +70,13 @@ class RTISettings:
 
     Parameters
     ----------
-    qp_solver : {"hpipm", "osqp"}
-        CasADi conic plugin for the QP: HPIPM (structure-exploiting interior point, Riccati
-        recursion over the stages) or OSQP (sparse ADMM). HPIPM is the faster here.
+    qp_solver : {"hpipm-direct", "hpipm", "osqp"}
+        ``"hpipm-direct"`` (default): HPIPM (structure-exploiting interior point, Riccati
+        recursion over the stages) called directly with a persistent workspace
+        (:class:`quadx.mpc._hpipm.HpipmOCP`; 0.14 ms per step on task B), falling back to
+        ``"hpipm"`` where that binding is not available. ``"hpipm"``: CasADi's conic plugin in an
+        MX Function (0.22 ms; the form :meth:`RTIFunctions.step_function` generates C for).
+        ``"osqp"``: CasADi's OSQP plugin (sparse ADMM, 0.54 ms).
     hpipm_mode : {"speed_abs", "speed", "balance", "robust"}
         HPIPM's preset; ``"speed_abs"`` converges in 3-4 iterations on task B.
     qp_max_iter : int
@@ -85,10 +91,11 @@ class RTISettings:
     qp_warm_start : bool
         Start HPIPM from the linearisation point (its ``warm_start``; one iteration fewer).
     qp_options : mapping
-        Extra options of the plugin (the ``hpipm`` or ``osqp`` dict), applied last.
+        Extra options of the plugin (the ``hpipm`` or ``osqp`` dict), applied last; not used by
+        ``"hpipm-direct"``.
     """
 
-    qp_solver: QPSolver = "hpipm"
+    qp_solver: QPSolver = "hpipm-direct"
     hpipm_mode: str = "speed_abs"
     qp_max_iter: int = 50
     qp_tol: float = 1e-4
@@ -96,8 +103,8 @@ class RTISettings:
     qp_options: Mapping[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        if self.qp_solver not in ("hpipm", "osqp"):
-            raise ParameterError(f"RTISettings.qp_solver must be 'hpipm' or 'osqp', got {self.qp_solver!r}")
+        if self.qp_solver not in _QP_SOLVERS:
+            raise ParameterError(f"RTISettings.qp_solver must be one of {_QP_SOLVERS}, got {self.qp_solver!r}")
         if self.hpipm_mode not in _MODES:
             raise ParameterError(f"RTISettings.hpipm_mode must be one of {_MODES}, got {self.hpipm_mode!r}")
         v = self.qp_max_iter
@@ -113,10 +120,10 @@ class RTISettings:
         object.__setattr__(self, "qp_options", dict(self.qp_options))
 
     def conic_options(self, N: int) -> dict[str, Any]:
-        """The options of ``casadi.conic`` for a horizon of ``N`` intervals."""
+        """The options of ``casadi.conic`` for a horizon of ``N`` intervals (plugin solvers)."""
         # No error on failure: the status is read from the stats (an error would also print the QP).
         base: dict[str, Any] = {"error_on_fail": False, "print_time": False}
-        if self.qp_solver == "hpipm":
+        if self.qp_solver.startswith("hpipm"):
             hp = {"mode": self.hpipm_mode, "iter_max": self.qp_max_iter, "warm_start": int(self.qp_warm_start)}
             hp.update(dict.fromkeys(("res_g_max", "res_b_max", "res_d_max", "res_m_max"), self.qp_tol))
             return {
@@ -142,20 +149,30 @@ class RTIFunctions:
         ``(w, ref, shift) -> (w_bar, A, lba, g)``: w (n_w,) the previous solution, ref
         (12 (N + 1),) the horizon's reference (SI), shift 1 to shift w by one interval first
         (0: linearise at w itself); A (N 12 x n_w, sparse) and lba (N 12,) the linearised
-        shooting constraints, g (n_w,) the cost gradient at w = 0. Compiled C when available.
+        shooting constraints ``A w = lba``, g (n_w,) the cost gradient at w = 0. Compiled C
+        when available. For ``"hpipm-direct"`` (``layout == "blocks"``) the outputs are
+        ``(w_bar, J, b, g)`` instead: J (12 x 16 N, dense) the interval Jacobians [A_k B_k] side
+        by side and b (12 N,) the offsets, ``xs_{k+1} = A_k xs_k + B_k v_k + b_k``.
     prepare_symbolic : casadi.Function
         The same, as the symbolic MX Function (for code generation).
-    feedback : casadi.Function
+    feedback : casadi.Function or None
         ``(A, lba, g, lbx, ubx, w0) -> (w, cost, lam_a, lam_x)``: the QP solve (MX wrapper of
         :attr:`qp`). ``lbx``/``ubx`` are the bounds with the first state fixed to x0 / D.
-    qp : casadi.Function
-        The ``casadi.conic`` solver (HPIPM or OSQP).
+        ``None`` for ``"hpipm-direct"`` (the solve is :class:`quadx.mpc._hpipm.HpipmOCP`).
+    qp : casadi.Function or None
+        The ``casadi.conic`` solver (HPIPM or OSQP plugin).
     H : casadi.DM
         The constant Gauss-Newton (cost) Hessian, n_w x n_w.
-    A_sparsity : casadi.Sparsity
-        Sparsity of A.
+    A_sparsity : casadi.Sparsity or None
+        Sparsity of A (``"sparse"`` layout).
     compiled : bool
         Whether :attr:`prepare` runs compiled C.
+    layout : {"sparse", "blocks"}
+        Which outputs :attr:`prepare` has.
+    rti : RTISettings
+        The QP settings the Functions were built with.
+    N : int
+        Horizon, intervals.
     """
 
     prepare: ca.Function
@@ -163,15 +180,22 @@ class RTIFunctions:
     feedback: ca.Function
     qp: ca.Function
     H: ca.DM
-    A_sparsity: ca.Sparsity
+    A_sparsity: ca.Sparsity | None
     compiled: bool
+    layout: str
+    rti: RTISettings
+    N: int
 
     def step_function(self, ocp: ShootingNLP) -> ca.Function:
         """One symbolic ``rti_step(w, ref, x0, shift) -> (u0, w_next, w_bar)`` (for codegen).
 
         ``u0`` (4,) is the first rotor command, rad/s; ``w_next`` the QP solution (next call's
-        ``w``); ``w_bar`` the linearisation point.
+        ``w``); ``w_bar`` the linearisation point. The QP is CasADi's hpipm (or osqp) plugin,
+        which CasADi generates C for; with ``"hpipm-direct"`` the plugin form is built here.
         """
+        if self.feedback is None:
+            plugin = dataclasses.replace(self.rti, qp_solver="hpipm")
+            return build_rti_functions(ocp, self.N, plugin, compiled=False).step_function(ocp)
         n_w = ocp.n_w
         w, ref = ca.MX.sym("w", n_w), ca.MX.sym("ref", self.prepare_symbolic.size1_in(1))
         x0, shift = ca.MX.sym("x0", NX), ca.MX.sym("shift")
@@ -215,7 +239,11 @@ def build_rti_functions(ocp: ShootingNLP, N: int, rti: RTISettings, *, compiled:
     z = ca.vertcat(xs, v)
     F = ocp.shoot(xs, v)
     J = ca.jacobian(F, z)
-    lin = ca.Function("rti_interval", [xs, v], [J, ca.mtimes(J, z) - F], ["xs", "v"], ["J", "b"])
+    direct = rti.qp_solver == "hpipm-direct"
+    if direct:  # dynamics blocks for HPIPM: xs_{k+1} = J_k z_k + (F - J_k zbar_k)
+        lin = ca.Function("rti_interval", [xs, v], [ca.densify(J), F - ca.mtimes(J, z)], ["xs", "v"], ["J", "b"])
+    else:  # constraint rows J_k z_k - xs_{k+1} = J_k zbar_k - F
+        lin = ca.Function("rti_interval", [xs, v], [J, ca.mtimes(J, z) - F], ["xs", "v"], ["J", "b"])
 
     w, ref, shift = ca.MX.sym("w", n_w), ca.MX.sym("ref", NX * (N + 1)), ca.MX.sym("shift")
     v_last, x_last = w[(N - 1) * NZ + NX : N * NZ], w[N * NZ :]
@@ -223,6 +251,16 @@ def build_rti_functions(ocp: ShootingNLP, N: int, rti: RTISettings, *, compiled:
     w_bar = ca.if_else(shift, w_shifted, w)
     Z = ca.reshape(w_bar[: N * NZ], NZ, N)
     J_all, b_all = lin.map(N)(Z[:NX, :], Z[NX:, :])
+    if direct:
+        prepare_sym = ca.Function(
+            "rti_prepare_blocks",
+            [w, ref, shift],
+            [w_bar, J_all, ca.vec(b_all), g_ref(ref)],
+            ["w", "ref", "shift"],
+            ["w_bar", "J", "b", "g"],
+        )
+        prepare, used_c = _compiled(prepare_sym, compiled)
+        return RTIFunctions(prepare, prepare_sym, None, None, H, None, used_c, "blocks", rti, N)
     offsets = list(range(0, N * NZ + 1, NZ))
     minus_next = np.zeros((N * NX, n_w))
     for k in range(N):
@@ -235,14 +273,7 @@ def build_rti_functions(ocp: ShootingNLP, N: int, rti: RTISettings, *, compiled:
         ["w", "ref", "shift"],
         ["w_bar", "A", "lba", "g"],
     )
-    prepare, used_c = prepare_sym, False
-    if compiled:
-        from quadx.codegen import compile_function
-
-        try:
-            prepare, used_c = compile_function(prepare_sym), True
-        except CompileError as exc:
-            log.info("RTI preparation stays in CasADi's virtual machine: %s", exc)
+    prepare, used_c = _compiled(prepare_sym, compiled)
 
     A_sp = A.sparsity()
     qp = ca.conic("rti_qp", rti.qp_solver, {"h": H.sparsity(), "a": A_sp}, rti.conic_options(N))
@@ -257,25 +288,52 @@ def build_rti_functions(ocp: ShootingNLP, N: int, rti: RTISettings, *, compiled:
         ["A", "lba", "g", "lbx", "ubx", "w0"],
         ["w", "cost", "lam_a", "lam_x"],
     )
-    return RTIFunctions(prepare, prepare_sym, feedback, qp, H, A_sp, used_c)
+    return RTIFunctions(prepare, prepare_sym, feedback, qp, H, A_sp, used_c, "sparse", rti, N)
+
+
+def _compiled(fun: ca.Function, compiled: bool) -> tuple[ca.Function, bool]:
+    if not compiled:
+        return fun, False
+    from quadx.codegen import compile_function
+
+    try:
+        return compile_function(fun), True
+    except CompileError as exc:
+        log.info("RTI preparation stays in CasADi's virtual machine: %s", exc)
+        return fun, False
 
 
 class _Buffers:
-    """numpy arrays shared by the two Functions' buffers (no copies between the phases)."""
+    """numpy arrays shared by the phases' buffers and the QP solver (no copies between them).
+
+    ``A`` holds the constraint non-zeros (``"sparse"`` layout) or the dense Jacobian blocks J
+    (``"blocks"``), ``lba`` the constraint right-hand side or the offsets b.
+    """
 
     def __init__(self, fns: RTIFunctions, ocp: ShootingNLP, N: int) -> None:
-        n_w, nnz = ocp.n_w, fns.A_sparsity.nnz()
+        n_w = ocp.n_w
+        blocks = fns.layout == "blocks"
+        n_a = NX * NZ * N if blocks else fns.A_sparsity.nnz()
         self.w = np.zeros(n_w)  # the QP solution; the next preparation reads it
         self.ref = np.zeros(NX * (N + 1))
         self.shift = np.zeros(1)
-        self.w_bar, self.A, self.lba, self.g = np.zeros(n_w), np.zeros(nnz), np.zeros(N * NX), np.zeros(n_w)
+        self.w_bar, self.A, self.lba, self.g = np.zeros(n_w), np.zeros(n_a), np.zeros(N * NX), np.zeros(n_w)
         self.lbx, self.ubx = ocp.lbw.astype(float).copy(), ocp.ubw.astype(float).copy()
-        self.cost, self.lam_a, self.lam_x = np.zeros(1), np.zeros(N * NX), np.zeros(n_w)
         self.prep_buf, self.prep = fns.prepare.buffer()
         for i, a in enumerate((self.w, self.ref, self.shift)):
             self.prep_buf.set_arg(i, memoryview(a))
         for i, a in enumerate((self.w_bar, self.A, self.lba, self.g)):
             self.prep_buf.set_res(i, memoryview(a))
+        self.hpipm: HpipmOCP | None = None
+        if blocks:
+            r = fns.rti
+            H = np.asarray(ca.densify(fns.H), dtype=float)
+            self.hpipm = HpipmOCP(
+                N, NX, NU, H, self.lbx, self.ubx, self.A, self.lba, self.g, self.w,
+                mode=r.hpipm_mode, tol=r.qp_tol, iter_max=r.qp_max_iter, warm_start=r.qp_warm_start,
+            )  # fmt: skip
+            return
+        self.cost, self.lam_a, self.lam_x = np.zeros(1), np.zeros(N * NX), np.zeros(n_w)
         self.fb_buf, self.fb = fns.feedback.buffer()
         for i, a in enumerate((self.A, self.lba, self.g, self.lbx, self.ubx, self.w_bar)):
             self.fb_buf.set_arg(i, memoryview(a))
@@ -366,6 +424,10 @@ class RTI:
             from quadx.codegen import find_compiler
 
             compiled = find_compiler() is not None
+        if rti.qp_solver == "hpipm-direct" and not hpipm_available():
+            log.info("HPIPM cannot be called directly with this CasADi: using its hpipm plugin")
+            rti = dataclasses.replace(rti, qp_solver="hpipm")
+            self.rti_settings = rti
         self.functions = build_rti_functions(self.ocp, settings.N, rti, compiled=compiled)
         self._buf = _Buffers(self.functions, self.ocp, settings.N)
         self._offsets = settings.dt * np.arange(settings.N + 1)
@@ -386,6 +448,8 @@ class RTI:
         self._prepare_s = 0.0
         self._plan_data: tuple | None = None
         self._fallback.reset()
+        if self._buf.hpipm is not None:
+            self._buf.hpipm.reset_guess()
         self.n_solves = self.n_failures = self.n_fallbacks = 0
         self.last_step = StepRecord()
 
@@ -433,19 +497,26 @@ class RTI:
         """
         b = self._buf
         xs = x / self.ocp.x_scale
-        b.lbx[:NX] = xs
-        b.ubx[:NX] = xs
         t0 = time.perf_counter()
-        try:
-            b.fb()
-        except RuntimeError as exc:
-            return False, "QP error: " + str(exc).strip().splitlines()[-1][-120:], 0, time.perf_counter() - t0
-        feedback_s = time.perf_counter() - t0
-        stats = b.fb_buf.stats()
-        iterations = int(stats.get("iter_count", 0))
-        if not stats.get("success", False):
-            code = stats.get("return_status", stats.get("unified_return_status", "?"))
-            return False, f"QP failed: {self.rti_settings.qp_solver} status {code}", iterations, feedback_s
+        if b.hpipm is not None:
+            b.hpipm.set_initial_state(xs)
+            code, iterations = b.hpipm.solve()
+            feedback_s = time.perf_counter() - t0
+            if code != 0:
+                return False, f"QP failed: hpipm status {code}", iterations, feedback_s
+        else:
+            b.lbx[:NX] = xs
+            b.ubx[:NX] = xs
+            try:
+                b.fb()
+            except RuntimeError as exc:
+                return False, "QP error: " + str(exc).strip().splitlines()[-1][-120:], 0, time.perf_counter() - t0
+            feedback_s = time.perf_counter() - t0
+            stats = b.fb_buf.stats()
+            iterations = int(stats.get("iter_count", 0))
+            if not stats.get("success", False):
+                code = stats.get("return_status", stats.get("unified_return_status", "?"))
+                return False, f"QP failed: {self.rti_settings.qp_solver} status {code}", iterations, feedback_s
         if not np.isfinite(b.w).all():
             return False, "QP failed: non-finite solution", iterations, feedback_s
         return True, "ok", iterations, feedback_s
@@ -506,9 +577,14 @@ class RTI:
             solve_s=self._prepare_s + feedback_s,
             fallback=fallback,
             saturated=saturated,
-            extra={"prepare_s": self._prepare_s, "feedback_s": feedback_s, "call_s": time.perf_counter() - t_call},
+            extra={"prepare_s": self._prepare_s, "feedback_s": feedback_s, **self._qp_split()},
         )
+        self.last_step.extra["call_s"] = time.perf_counter() - t_call
         return u_clipped
+
+    def _qp_split(self) -> dict[str, float]:
+        hp = self._buf.hpipm
+        return {} if hp is None else {"qp_copy_s": hp.last_set_s, "qp_solve_s": hp.last_solve_s}
 
     # ------------------------------------------------------------------ results
     def solve_sqp(self, t: float, x: np.ndarray, *, max_iter: int = 50, tol: float = 1e-9) -> NMPCPrediction:
