@@ -157,6 +157,19 @@ def _check_functions(exp: Export, built: BuildResult, rng: np.random.Generator, 
     return errors
 
 
+def _check_linear_mpc_vectors(exp: Export, built: BuildResult, rng: np.random.Generator, n: int) -> float:
+    """The generated QP-vector maps against :meth:`quadx.mpc.LinearMPCQP.vectors` (relative error)."""
+    qp, N = exp.linear_mpc.qp, exp.linear_mpc.settings.N
+    ext = ca.external("quadx_cg_linear_mpc_vectors", str(built.libraries["linear_mpc"]))
+    worst = 0.0
+    for _ in range(n):
+        x, X_ref = _random_states(rng, 1)[0], _random_states(rng, N + 1)
+        got = ext(x, X_ref.T)
+        for g, r in zip(got, qp.vectors(x, X_ref), strict=True):
+            worst = max(worst, _rel(np.asarray(g).ravel(), np.asarray(r).ravel()))
+    return worst
+
+
 def _ctypes_call(lib: ctypes.CDLL, c_name: str, fun: ca.Function, args) -> list[np.ndarray]:
     """Call a typed wrapper ``int c_name(const double in..., double out...)``; column-major outputs."""
     c_in = [np.ascontiguousarray(np.asarray(a, dtype=float).ravel(order="F")) for a in args]
@@ -317,6 +330,8 @@ def verify(
     rng = np.random.default_rng(seed)
     out = Verification()
     out.functions = _check_functions(exp, built, rng, samples)
+    if exp.linear_mpc is not None:
+        out.functions["linear_mpc_vectors"] = _check_linear_mpc_vectors(exp, built, rng, samples)
     if exp.lqr_function is not None:
         out.controllers["lqr"] = _check_lqr(exp, built, rng, samples)
     if exp.nmpc is not None:
