@@ -289,3 +289,29 @@ def test_campaign_benchmark_quick():
 
     (res,) = run_benchmarks(["campaign/lqr-robustness"], quick=True)["results"]
     assert res["runs"] == 40 and res["runs_per_s_1_workers"] > 0 and res["runs_per_s_2_workers"] > 0
+
+
+def test_batch_campaign_matches_per_run_campaign(tmp_path):
+    spec = _spec(
+        disturbance={},
+        sweep={"controller.name": ["lqr", "dlqr"]},
+        initial_state={"angles_deg": 60.0, "rates_rad_s": 60.0},  # tumbling starts: some runs diverge
+        campaign={"name": "batch", "seed": 4, "samples": 6, "save_trajectories": True},
+    )
+    one = run_campaign(spec, tmp_path / "one", workers=1, progress=False)
+    bat = run_campaign(spec, tmp_path / "bat", batch=True, progress=False)
+    assert bat.backend == "batch" and (one.succeeded, one.diverged) == (bat.succeeded, bat.diverged)
+    assert 0 < one.diverged < one.runs
+    a = {r["run_id"]: r for r in read_index(tmp_path / "one")}
+    b = {r["run_id"]: r for r in read_index(tmp_path / "bat")}
+    assert sorted(a) == sorted(b)
+    for rid, ra in a.items():
+        rb = b[rid]
+        assert (ra["status"], ra["plant"], ra["x0"]) == (rb["status"], rb["plant"], rb["x0"])
+        Xa, Xb = read_run(tmp_path / "one", rid)["arrays"]["X"], read_run(tmp_path / "bat", rid)["arrays"]["X"]
+        assert Xa.shape == Xb.shape
+        if ra["status"] == "ok":
+            np.testing.assert_allclose(Xb, Xa, rtol=1e-7, atol=1e-8)
+            assert rb["metrics"]["rmse_m"] == pytest.approx(ra["metrics"]["rmse_m"], rel=1e-8)
+    with pytest.raises(ParameterError, match=r"cannot be flown as a batch.*wind or rotor noise"):
+        run_campaign(_spec(sweep={}), tmp_path / "no", batch=True, progress=False)

@@ -16,6 +16,7 @@ nominal controller, which is reset before each flight).
 """
 
 from quadx.campaign._batch import BatchRollout, batch_rollout_function, simulate_batch
+from quadx.campaign._batch_runs import batch_ineligibility, execute_batch
 from quadx.campaign._execute import build_controller, build_reference, check_config, execute_run, initial_state
 from quadx.campaign._figures import report_figures
 from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state, wind_step
@@ -44,10 +45,12 @@ __all__ = [
     "Disturbance",
     "ResultStore",
     "RunSpec",
+    "batch_ineligibility",
     "batch_rollout_function",
     "build_controller",
     "build_reference",
     "check_config",
+    "execute_batch",
     "execute_chunk",
     "execute_run",
     "fly_disturbed",

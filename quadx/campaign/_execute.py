@@ -203,6 +203,11 @@ def check_config(config: Mapping[str, Any]) -> None:
         )
 
 
+def _case_key(config: Mapping[str, Any]) -> str:
+    """What the nominal vehicle, reference and controller of a run depend on, as a cache key."""
+    return json.dumps({k: config[k] for k in ("vehicle", "controller", "reference", "simulation")}, sort_keys=True)
+
+
 @lru_cache(maxsize=8)
 def _cached_case(key: str) -> tuple[QuadParams, Reference, Controller]:
     config = json.loads(key)
@@ -256,8 +261,7 @@ def execute_run(run: RunSpec, *, keep_trajectory: bool | None = None) -> dict[st
         "pid": os.getpid(),
     }
     try:
-        key = json.dumps({k: config[k] for k in ("vehicle", "controller", "reference", "simulation")}, sort_keys=True)
-        nominal, reference, controller = _cached_case(key)
+        nominal, reference, controller = _cached_case(_case_key(config))
         sim = config["simulation"]
         rng = np.random.default_rng([run.seed, run.sample])
         plant, factors = perturb_params(nominal, config["perturbation"], rng)

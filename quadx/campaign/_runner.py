@@ -26,6 +26,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from quadx.campaign._batch_runs import batch_ineligibility, execute_batch
 from quadx.campaign._execute import check_config, execute_run
 from quadx.campaign._spec import CampaignSpec, RunSpec
 from quadx.campaign._store import ResultStore
@@ -53,7 +54,7 @@ class CampaignRun:
     wall_s : float
         Wall time of this call, s (pool or cluster start-up included).
     backend : str
-        ``"inline"``, ``"process-pool"``, ``"dask-local-cluster"`` or ``"dask"``.
+        ``"inline"``, ``"process-pool"``, ``"dask-local-cluster"``, ``"dask"`` or ``"batch"``.
     workers : int
         Worker processes (for ``"dask"``, the cluster's when the runs were submitted).
     """
@@ -194,6 +195,7 @@ def run_campaign(
     resume: bool = False,
     retry_errors: bool = False,
     chunk: int = 1,
+    batch: bool = False,
     progress: bool = True,
     on_record: Callable[[dict[str, Any]], None] | None = None,
 ) -> CampaignRun:
@@ -220,6 +222,9 @@ def run_campaign(
         moment it finishes. Larger chunks cut the per-task overhead of short runs (a few ms
         each); a run is then recorded when its chunk finishes, so an interruption loses at most
         the chunks in flight.
+    batch : bool
+        Fly each sweep point's runs as one batch rollout in this process
+        (:func:`quadx.campaign.simulate_batch`; LQR or open loop to a set-point, no disturbance).
     progress : bool
         Progress bar (runs) on stderr.
     on_record : callable, optional
@@ -247,11 +252,18 @@ def run_campaign(
     runs = spec.runs()
     for run in runs[:: spec.samples]:  # one per sweep point
         check_config(run.config)
+        why = batch_ineligibility(run) if batch else None
+        if why is not None:
+            raise ParameterError(f"campaign {spec.name!r} cannot be flown as a batch: {why}")
     with ExitStack() as stack:
         store = stack.enter_context(ResultStore(out, spec, resume=resume))
         done = store.finished(include_errors=not retry_errors)
         todo = [r for r in runs if r.run_id not in done]
-        if scheduler is not None or local_cluster:
+        if batch:
+            if scheduler is not None or local_cluster:
+                raise ParameterError("batch runs in this process; do not combine it with a Dask scheduler")
+            backend, results = "batch", execute_batch(spec, todo, threads=workers)
+        elif scheduler is not None or local_cluster:
             backend = "dask" if scheduler is not None else "dask-local-cluster"
             results = _dask(todo, stack, n_workers, chunk, scheduler=scheduler, name=spec.name, info=info)
         elif n_workers == 1 or len(todo) <= 1:

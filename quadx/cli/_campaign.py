@@ -32,6 +32,9 @@ def add_parser(sub) -> None:
     where = r.add_mutually_exclusive_group()
     where.add_argument("--scheduler", default=None, metavar="ADDR", help="Dask scheduler, e.g. tcp://host:8786")
     where.add_argument("--local-cluster", action="store_true", help="run on a Dask LocalCluster of --workers")
+    where.add_argument(
+        "--batch", action="store_true", help="fly each sweep point as one batch rollout (LQR/open loop, set-point)"
+    )
     r.add_argument("--workers", type=int, default=None, metavar="N", help="worker processes (default: all cores)")
     r.add_argument("--resume", action="store_true", help="continue DIR, skipping its finished runs")
     r.add_argument(
@@ -65,6 +68,7 @@ def run_run(args: argparse.Namespace) -> int:
             resume=args.resume,
             retry_errors=args.retry_errors,
             chunk=args.chunk,
+            batch=args.batch,
             progress=not args.no_progress,
         )
     except KeyboardInterrupt:
