@@ -16,15 +16,19 @@ Two phases, as in the RTI literature (Diehl et al. 2005):
 
 - **preparation** (:meth:`RTI.prepare`, before the state is known): shift, linearise the N
   shooting intervals (F and its Jacobian J, one compiled Function mapped over the horizon),
-  assemble the QP's A, b and gradient. Function :attr:`RTIFunctions.prepare`:
-  ``(w, ref, shift) -> (w_bar, A, lba, g)``.
+  assemble the QP's dynamics and gradient. Function :attr:`RTIFunctions.prepare`:
+  ``(w, ref, shift) -> (w_bar, J, b, g)`` (HPIPM's stage blocks) or, for the CasADi plugins,
+  ``(w, ref, shift) -> (w_bar, A, lba, g)`` (sparse constraint rows).
 - **feedback** (:meth:`RTI.feedback`, when x0 arrives): fix the first state by its bounds and
-  solve the QP with HPIPM (CasADi's ``hpipm`` conic, inside an MX Function) or OSQP. Function
-  :attr:`RTIFunctions.feedback`: ``(A, lba, g, lbx, ubx, w0) -> (w, cost, lam_a, lam_x)``.
+  solve the QP: by default with HPIPM called directly on a workspace made once
+  (:mod:`quadx.mpc._hpipm`), else with CasADi's ``hpipm`` (or ``osqp``) conic inside an MX
+  Function :attr:`RTIFunctions.feedback`: ``(A, lba, g, lbx, ubx, w0) -> (w, cost, lam_a,
+  lam_x)``.
 
-Both run through ``Function.buffer()`` on numpy arrays shared between them, so a step is two
-calls of compiled code and no copies. :meth:`RTIFunctions.step_function` composes both into one
-symbolic ``rti_step`` Function for code generation.
+The phases share numpy arrays (``Function.buffer()`` on the CasADi side, pointers on HPIPM's),
+so a step is a handful of calls of compiled code and no copies.
+:meth:`RTIFunctions.step_function` composes the phases into one symbolic ``rti_step`` Function
+(with the plugin QP) for code generation.
 
 Failures: a QP that fails (or returns non-finite numbers) falls back as the NMPC does (shifted
 plan, then the fallback controller, then hover), counted in the step records; the next step
@@ -73,9 +77,9 @@ class RTISettings:
     qp_solver : {"hpipm-direct", "hpipm", "osqp"}
         ``"hpipm-direct"`` (default): HPIPM (structure-exploiting interior point, Riccati
         recursion over the stages) called directly with a persistent workspace
-        (:class:`quadx.mpc._hpipm.HpipmOCP`; 0.14 ms per step on task B), falling back to
+        (:class:`quadx.mpc._hpipm.HpipmOCP`; 0.15 ms per step on task B), falling back to
         ``"hpipm"`` where that binding is not available. ``"hpipm"``: CasADi's conic plugin in an
-        MX Function (0.22 ms; the form :meth:`RTIFunctions.step_function` generates C for).
+        MX Function (0.26 ms; the form :meth:`RTIFunctions.step_function` generates C for).
         ``"osqp"``: CasADi's OSQP plugin (sparse ADMM, 0.54 ms).
     hpipm_mode : {"speed_abs", "speed", "balance", "robust"}
         HPIPM's preset; ``"speed_abs"`` converges in 3-4 iterations on task B.
@@ -87,7 +91,7 @@ class RTISettings:
         ``eps_rel``. 1e-4 lets HPIPM stop after 2 iterations on task B (3 at 1e-5, 4 at its
         default) with the same closed-loop RMSE to 4 digits. The price is interior-point
         conservatism next to a bound: a rotor speed planned 35 rad/s below omega_max comes out
-        about 28 rad/s lower at 1e-4 (0.6 at 1e-6, 5e-5 at 1e-8, with ``"speed_abs"``).
+        6.6 rad/s lower at 1e-4 (0.4 at 1e-6, 1e-5 at 1e-8; with the plugin 28, 0.6, 5e-5).
     qp_warm_start : bool
         Start HPIPM from the linearisation point (its ``warm_start``; one iteration fewer).
     qp_options : mapping
