@@ -113,3 +113,33 @@ def test_bad_settings_are_named():
         LinearMPCSettings(R=-1.0)
     with pytest.raises(ParameterError, match="tilt_max_deg"):
         LinearMPCSettings(tilt_max_deg=90)
+
+
+@pytest.mark.parametrize("controller", ["linear-mpc", "rti"])
+def test_simulate_command_reports_the_contract_keys(capsys, controller):
+    import json
+
+    from quadx.cli import main
+
+    argv = ["simulate", "--controller", controller, "--reference", "figure8", "--duration", "2", "--dt", "0.05"]
+    assert main([*argv, "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    for key in ("rmse_m", "final_position_error_m", "max_tilt_deg", "saturation_fraction", "mean_iterations"):
+        assert isinstance(report[key], float)
+    assert set(report["solve_ms"]) == {"median", "p90", "max"} and report["fallbacks"] == 0
+    assert report["rmse_m"] < 0.3 and len(report["final_state"]) == 12
+
+
+def test_fast_mpc_benchmarks_smoke_run():
+    from quadx.bench import run_benchmarks
+
+    report = run_benchmarks(["rti", "linear-mpc"], quick=True)
+    names = [r["name"] for r in report["results"]]
+    assert names == ["rti/task-a", "rti/task-b", "linear-mpc/task-a", "linear-mpc/task-b"]
+    for res in report["results"]:
+        for key in ("median_ms", "p90_ms", "max_ms", "mean_iterations", "rmse_m", "fallbacks"):
+            assert isinstance(res[key], (int, float)), (res["name"], key)
+        assert res["fallbacks"] == 0
+    rti_b, lin_b = report["results"][1], report["results"][3]
+    assert {"prepare_median_ms", "feedback_median_ms", "baselines"} <= set(rti_b)
+    assert {"linearisation_ms", "qp_update_median_ms", "qp_solve_median_ms"} <= set(lin_b)
