@@ -374,7 +374,11 @@ class RTI:
         The preparation and feedback Functions.
     last_step : StepRecord
         ``solve_s`` is preparation + feedback (s); ``extra`` has ``prepare_s``, ``feedback_s``
-        and ``call_s`` (s).
+        and ``call_s`` (s), and with HPIPM called directly ``qp_copy_s`` (the stage data into
+        HPIPM) and ``qp_solve_s`` (its iterations and the read-out), s.
+    rti_settings : RTISettings
+        The QP settings in use (``qp_solver`` is ``"hpipm"`` if the direct binding is not
+        available).
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
 
