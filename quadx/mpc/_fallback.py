@@ -13,7 +13,6 @@ from collections.abc import Callable
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.mpc._nmpc import _default_fallback
 from quadx.names import NU
 from quadx.params import QuadParams
 from quadx.sim import Controller
@@ -69,3 +68,10 @@ class PlanFallback:
             name = "lqr" if type(self.controller).__name__ == "LQRController" else type(self.controller).__name__
             return np.asarray(self.controller(t, x), dtype=float).ravel(), name
         return np.full(NU, self.params.omega_h), "hover"
+
+
+def _default_fallback(params: QuadParams, reference) -> Controller | None:
+    """The LQR on ``reference``: the last resort after the shifted plan."""
+    from quadx.linearize import LQRController, design_lqr
+
+    return LQRController(design_lqr(params), reference=reference)

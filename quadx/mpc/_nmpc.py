@@ -28,6 +28,7 @@ import numpy as np
 
 from quadx.errors import ParameterError
 from quadx.model import check_state
+from quadx.mpc._fallback import PlanFallback
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
 from quadx.mpc._settings import NMPCSettings
@@ -102,12 +103,6 @@ def lqr_terminal_cost(params: QuadParams, settings: NMPCSettings) -> np.ndarray:
     from quadx.linearize import design_lqr
 
     return np.asarray(design_lqr(params, Q=settings.Q, R=settings.R, dt=settings.dt).S, dtype=float)
-
-
-def _default_fallback(params: QuadParams, reference) -> Controller | None:
-    from quadx.linearize import LQRController, design_lqr
-
-    return LQRController(design_lqr(params), reference=reference)
 
 
 @dataclass(frozen=True)
@@ -199,7 +194,6 @@ class NMPC:
         else:
             Q_e = lqr_terminal_cost(params, settings)
         self.Q_e = Q_e
-        from quadx.mpc._fallback import PlanFallback  # it imports this module: import here
 
         self._fallback = PlanFallback(params, fallback)
         if reference is not None:
