@@ -5,7 +5,7 @@ CasADi Functions (:mod:`quadx.model`); integrators, linearisation, LQR, MPC and 
 from them.
 """
 
-from quadx.errors import CompileError, ParameterError, QuadxError, SingularityError
+from quadx.errors import CompileError, InfeasibleReferenceError, ParameterError, QuadxError, SingularityError
 from quadx.params import DEFAULT_SPIN, QuadParams, list_presets
 
 __version__ = "0.1.0"
@@ -13,6 +13,7 @@ __version__ = "0.1.0"
 __all__ = [
     "DEFAULT_SPIN",
     "CompileError",
+    "InfeasibleReferenceError",
     "ParameterError",
     "QuadParams",
     "QuadxError",

@@ -17,6 +17,10 @@ class ParameterError(QuadxError, ValueError):
     """A parameter, state or input is invalid; the message names the field."""
 
 
+class InfeasibleReferenceError(QuadxError, ValueError):
+    """A reference asks for more (or less) thrust than the rotors can give; the message says when."""
+
+
 class SingularityError(QuadxError, ArithmeticError):
     """The simulation reached the Euler-angle singularity (|theta| -> 90 deg) or a non-finite state.
 

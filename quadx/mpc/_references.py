@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from quadx.errors import ParameterError, QuadxError
+from quadx.errors import InfeasibleReferenceError, ParameterError
 from quadx.names import NX, STATE_INDEX, STATE_NAMES
 from quadx.params import QuadParams
 from quadx.sim import PointReference, StepReference, hover_reference, point_reference, step_reference
@@ -41,10 +41,6 @@ __all__ = [
 ]
 
 _IPSI = STATE_INDEX["psi"]
-
-
-class InfeasibleReferenceError(QuadxError, ValueError):
-    """A reference asks for more (or less) thrust than the rotors can give; the message says when."""
 
 
 def _times(times) -> np.ndarray:
