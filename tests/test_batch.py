@@ -29,7 +29,10 @@ def test_batch_open_loop_equals_simulate(crazyflie, threads):
     res = simulate_batch(crazyflie, x0, U, DT, threads=threads)
     assert res.X.shape == (M, N + 1, 12) and not res.diverged.any()
     for i in range(M):
-        np.testing.assert_array_equal(res.X[i], simulate(crazyflie, x0[i], U[i], DT, compiled=True))
+        # equal but for the last bit of a few sin/cos (BATCH_FLAGS)
+        np.testing.assert_allclose(
+            res.X[i], simulate(crazyflie, x0[i], U[i], DT, compiled=True), rtol=1e-12, atol=1e-14
+        )
 
 
 def test_batch_per_vehicle_params_equals_simulate(crazyflie):

@@ -15,7 +15,7 @@ runs are independent (no shared state between flights other than per-worker cach
 nominal controller, which is reset before each flight).
 """
 
-from quadx.campaign._batch import BatchRollout, batch_rollout_function, simulate_batch
+from quadx.campaign._batch import BATCH_FLAGS, BatchRollout, batch_rollout_function, simulate_batch
 from quadx.campaign._batch_runs import batch_ineligibility, execute_batch
 from quadx.campaign._execute import build_controller, build_reference, check_config, execute_run, initial_state
 from quadx.campaign._figures import report_figures
@@ -35,6 +35,7 @@ from quadx.campaign._spec import (
 from quadx.campaign._store import ResultStore, read_index, read_run
 
 __all__ = [
+    "BATCH_FLAGS",
     "CONTROLLER_NAMES",
     "PERTURBABLE",
     "REFERENCE_NAMES",

@@ -21,14 +21,22 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from quadx.codegen import DEFAULT_FLAGS
 from quadx.errors import CompileError, ParameterError
 from quadx.model import METHODS, THETA_LIMIT, Method, build_model, check_state, fold_params, make_step, rollout
 from quadx.names import NP, NU, NX, STATE_INDEX
 from quadx.params import QuadParams
 
-__all__ = ["BatchRollout", "batch_rollout_function", "simulate_batch"]
+__all__ = ["BATCH_FLAGS", "BatchRollout", "batch_rollout_function", "simulate_batch"]
 
 _IPSI, _ITHETA = STATE_INDEX["psi"], STATE_INDEX["theta"]
+
+#: Compiler flags of the batch rollout: the package's defaults plus -fno-semantic-interposition,
+#: which lets gcc inline CasADi's small helpers (casadi_sq, casadi_copy) instead of calling them
+#: through the PLT: 14 % faster here. gcc then fuses some other sin/cos pairs into sincos, whose
+#: last bit can differ from sin and cos apart, so the states agree with :func:`quadx.model.simulate`
+#: to about 1e-13 (relative) rather than bit for bit.
+BATCH_FLAGS: tuple[str, ...] = (*DEFAULT_FLAGS, "-fno-semantic-interposition")
 
 
 @dataclass(frozen=True)
@@ -128,7 +136,7 @@ def _vehicle_function(
     if compiled:
         from quadx.codegen._build import compile_function
 
-        fun = compile_function(fun)
+        fun = compile_function(fun, flags=BATCH_FLAGS)
     return fun
 
 
