@@ -87,21 +87,36 @@ def test_verify_meets_the_bars(exported):
     ver = verify(exp, built, samples=20)
     assert ver.max_rel_error_functions <= 1e-12
     assert ver.controllers["lqr"] <= 1e-9 and ver.controllers["nmpc"] <= 1e-9
-    assert ver.controllers["linear-mpc"] <= 1e-9
-    assert set(ver.closed_loop) == {"nmpc", "linear-mpc", "lqr"}
+    assert ver.controllers["linear-mpc"] <= 1e-9 and ver.controllers["rti"] <= 1e-9
+    assert set(ver.closed_loop) == {"nmpc", "rti", "linear-mpc", "lqr"}
     assert ver.closed_loop["nmpc"]["steps"] == 200
     assert ver.closed_loop_max_position_diff_m <= 1e-6
     assert ver.verified
     assert ver.closed_loop["nmpc"]["rmse_m"] < 0.08  # the figure-eight is tracked
 
 
-def test_c_nmpc_loop_tracks_and_stays_in_limits(exported, crazyflie):
+@pytest.mark.parametrize("controller", ["nmpc", "rti"])
+def test_c_mpc_loop_tracks_and_stays_in_limits(exported, crazyflie, controller):
     _, built = exported
-    data = run_demo(built, "nmpc", 60)
+    proc = subprocess.run([str(built.executables["demo"]), controller, "60"], capture_output=True, text=True)
+    assert proc.returncode == 0 and "failed" not in proc.stderr, proc.stderr
+    data = run_demo(built, controller, 60)
     U = data[:-1, 13:17]
     assert np.all((U >= crazyflie.omega_min) & (U <= crazyflie.omega_max))
     err = np.linalg.norm(data[:, 1:4] - data[:, 17:20], axis=1)
     assert err[-1] < 0.15
+
+
+def test_patched_hpipm_options():
+    from quadx.codegen import hpipm_link_folder, patch_hpipm_source
+
+    folder = hpipm_link_folder()
+    if folder is None:
+        pytest.skip("needs CasADi's HPIPM")
+    src = "  p.hpipm_options.mu0 = 10.;\n  p.hpipm_options.mode = 0;\n"
+    out = patch_hpipm_source(src, folder)
+    assert "p.hpipm_options.dual_gap_max = " in out and "p.hpipm_options.t0_init = " in out
+    assert out.count("p.hpipm_options.mu0") == 1
 
 
 def test_lqr_function_equals_controller_with_yaw_and_cap(crazyflie):
@@ -151,7 +166,7 @@ def test_bad_arguments(tmp_path, crazyflie):
     with pytest.raises(ParameterError, match="out_dir"):
         generate(None, crazyflie)
     with pytest.raises(ParameterError, match="unknown parts"):
-        generate(tmp_path, crazyflie, what=("model", "rti"))
+        generate(tmp_path, crazyflie, what=("model", "ipopt"))
     with pytest.raises(ParameterError, match="dt"):
         generate(tmp_path, crazyflie, dt=0.0)
 

@@ -10,7 +10,9 @@ example closed loop and a Makefile); :func:`build` compiles it with the system c
 :func:`verify` compares every generated function, the controllers and the C closed loops with
 their Python twins. The NMPC step is SQP (CasADi ``sqpmethod``) with the ``qrqp`` QP solver,
 generated as self-contained C (see :mod:`quadx.codegen._nmpc_c` and ``docs/codegen.md`` for
-why); the linear MPC is OSQP's own generated embedded solver.
+why); the RTI NMPC is CasADi-generated C linked against HPIPM (with a fix for CasADi 3.8's
+uninitialised HPIPM options, :func:`patch_hpipm_source`); the linear MPC is OSQP's own
+generated embedded solver.
 
 What it ignores: the C code is double precision only; the LQR export covers rotor-speed designs
 (not the wrench form); one linear MPC per program (OSQP's workspace is global).
@@ -23,6 +25,7 @@ from quadx.codegen._functions import ExportedFunction, model_functions
 from quadx.codegen._linear_mpc_c import linear_mpc_controller, linear_mpc_functions, linear_mpc_settings
 from quadx.codegen._lqr_c import lqr_function
 from quadx.codegen._nmpc_c import CodegenNMPC, NMPCStep, build_nmpc_step, task_b_settings
+from quadx.codegen._rti_c import CodegenRTI, RTIStep, build_rti_step, hpipm_link_folder, patch_hpipm_source
 from quadx.codegen._verify import Verification, verify
 
 __all__ = [
@@ -31,22 +34,27 @@ __all__ = [
     "PARTS",
     "BuildResult",
     "CodegenNMPC",
+    "CodegenRTI",
     "Export",
     "ExportedFunction",
     "NMPCStep",
+    "RTIStep",
     "Verification",
     "build",
     "build_nmpc_step",
+    "build_rti_step",
     "cache_dir",
     "compile_function",
     "find_compiler",
     "generate",
     "generate_source",
+    "hpipm_link_folder",
     "linear_mpc_controller",
     "linear_mpc_functions",
     "linear_mpc_settings",
     "lqr_function",
     "model_functions",
+    "patch_hpipm_source",
     "task_b_settings",
     "verify",
 ]

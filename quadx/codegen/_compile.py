@@ -21,6 +21,7 @@ from pathlib import Path
 
 from quadx.codegen._build import find_compiler
 from quadx.codegen._export import OSQP_INCLUDES, Export, osqp_sources
+from quadx.codegen._rti_c import hpipm_link_folder
 from quadx.errors import CompileError
 
 __all__ = ["BUILD_FLAGS", "WARNINGS", "BuildResult", "build"]
@@ -126,6 +127,12 @@ def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None
     gen = list(exp.sources.values())
     osqp = osqp_sources(exp)
     inc = [f"-I{out / flag[2:]}" for flag in OSQP_INCLUDES] if osqp else []
+    hpipm_dir = hpipm_link_folder() if exp.rti is not None else None
+    if exp.rti is not None and hpipm_dir is None:
+        raise CompileError("the RTI links HPIPM and BLASFEO, not found in the CasADi package")
+    if hpipm_dir is not None:
+        inc.append(f"-I{hpipm_dir}/include")
+    libs = [f"-L{hpipm_dir}", "-lhpipm", "-lblasfeo", f"-Wl,-rpath,{hpipm_dir}"] if hpipm_dir else []
     obj = {src: bdir / f"{src.stem}.o" for src in gen + own}
     obj.update({src: bdir / src.relative_to(out).with_suffix(".o") for src in osqp})
     cmds = []
@@ -149,15 +156,15 @@ def build(exp: Export, *, flags: tuple[str, ...] = BUILD_FLAGS, jobs: int | None
     links = []
     for part, src in exp.sources.items():
         lib = bdir / f"lib{src.stem[: -len('_gen')]}-{tag}.so"
-        links.append((part, [cc, "-shared", str(bdir / f"{src.stem}.o"), "-o", str(lib), "-lm"]))
+        links.append((part, [cc, "-shared", str(bdir / f"{src.stem}.o"), "-o", str(lib), *libs, "-lm"]))
         res.libraries[part] = lib
     objs = [str(bdir / "quadx.o")] + [str(obj[p]) for p in gen + osqp]
-    links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / f"libquadx-{tag}.so"), "-lm"]))
+    links.append(("all", [cc, "-shared", *objs, "-o", str(bdir / f"libquadx-{tag}.so"), *libs, "-lm"]))
     res.libraries["all"] = bdir / f"libquadx-{tag}.so"
     for name, prog in (("demo", "main"), ("bench", "bench")):
         if (out / f"{prog}.c").is_file():
             exe = out / f"quadx_{name}"
-            links.append((name, [cc, *flags, str(bdir / f"{prog}.o"), *objs, "-o", str(exe), "-lm"]))
+            links.append((name, [cc, *flags, str(bdir / f"{prog}.o"), *objs, "-o", str(exe), *libs, "-lm"]))
             res.executables[name] = exe
     res.commands += [argv for _, argv in links]
     _run_all(links, jobs)

@@ -38,7 +38,7 @@ from quadx.params import QuadParams
 __all__ = ["PARTS", "Export", "c_literal", "generate"]
 
 #: The parts ``generate(what=...)`` can write.
-PARTS: tuple[str, ...] = ("model", "lqr", "nmpc", "linear-mpc", "example")
+PARTS: tuple[str, ...] = ("model", "lqr", "nmpc", "rti", "linear-mpc", "example")
 
 #: Name of the file listing what :func:`generate` wrote (read back by the build and verify steps).
 MANIFEST = "quadx_manifest.json"
@@ -66,6 +66,8 @@ class Export:
         The law as a CasADi Function (``quadx_cg_lqr``).
     nmpc : NMPCStep or None
         The NMPC step (``quadx_cg_nmpc_step``).
+    rti : RTIStep or None
+        The RTI step (``quadx_cg_rti_step``; its C links HPIPM and BLASFEO).
     linear_mpc : LinearMPC or None
         The Python twin of ``quadx_linear_mpc_step`` (OSQP generated its solver into ``osqp/``).
     osqp_files : list of pathlib.Path
@@ -86,6 +88,7 @@ class Export:
     lqr: object | None = None
     lqr_function: ca.Function | None = None
     nmpc: NMPCStep | None = None
+    rti: object | None = None
     linear_mpc: object | None = None
     osqp_files: list[Path] = field(default_factory=list)
     files: list[Path] = field(default_factory=list)
@@ -99,6 +102,8 @@ class Export:
             out["lqr"] = [self.lqr_function]
         if self.nmpc is not None:
             out["nmpc"] = [self.nmpc.function]
+        if self.rti is not None:
+            out["rti"] = [self.rti.function]
         if self.linear_mpc is not None:
             from quadx.codegen._linear_mpc_c import linear_mpc_functions
 
@@ -221,6 +226,7 @@ def _header(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
         f"#define QUADX_OMEGA_H {c_literal(params.omega_h)} /* rad/s, hover speed (EQ 4.1.4) */",
         f"#define QUADX_HAS_LQR {int('lqr' in exp.parts)}",
         f"#define QUADX_HAS_NMPC {int('nmpc' in exp.parts)}",
+        f"#define QUADX_HAS_RTI {int('rti' in exp.parts)}",
         f"#define QUADX_HAS_LINEAR_MPC {int('linear-mpc' in exp.parts)}",
         f'#define QUADX_DEFAULT_CONTROLLER "{"nmpc" if "nmpc" in exp.parts else "lqr"}"',
         "",
@@ -274,6 +280,37 @@ def _header(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
             "int quadx_nmpc_step(quadx_nmpc *c, const double x[12], const double x_ref[], double u[4]);",
             "/* quadx_nmpc_free: give the solver memory back. */",
             "void quadx_nmpc_free(quadx_nmpc *c);",
+            "",
+        ]
+    if exp.rti is not None:
+        cg = exp.rti.function.name()
+        lines += [
+            '#include "quadx_rti_gen.h"',
+            "",
+            f"#define QUADX_RTI_N {exp.rti.N} /* horizon, intervals of QUADX_DT */",
+            f"#define QUADX_RTI_NW {exp.rti.n_w} /* decision variables */",
+            "",
+            "/* One RTI controller: the previous solution and the solver's work arrays. */",
+            "typedef struct quadx_rti {",
+            "    double w[QUADX_RTI_NW], w_next[QUADX_RTI_NW];",
+            "    double warm; /* 0: the next step linearises at the measured state and hover inputs */",
+            "    int mem;",
+            f"    const casadi_real *arg[{cg}_SZ_ARG];",
+            f"    casadi_real *res[{cg}_SZ_RES];",
+            f"    casadi_int iw[{cg}_SZ_IW];",
+            f"    casadi_real work[{cg}_SZ_W];",
+            "} quadx_rti;",
+            "",
+            "/* quadx_rti_init: take solver memory and reset; returns nonzero if none is left. */",
+            "int quadx_rti_init(quadx_rti *c);",
+            "/* quadx_rti_reset: forget the previous solution (the next step starts cold). */",
+            "void quadx_rti_reset(quadx_rti *c);",
+            "/* quadx_rti_step: one real-time iteration (Gauss-Newton SQP step, QP by HPIPM), linearised at",
+            " * the previous solution shifted by one interval. Arguments as quadx_nmpc_step (x_ref has",
+            " * QUADX_RTI_N + 1 states). Returns nonzero (and resets) if u or the plan is not finite. */",
+            "int quadx_rti_step(quadx_rti *c, const double x[12], const double x_ref[], double u[4]);",
+            "/* quadx_rti_free: give the solver memory back. */",
+            "void quadx_rti_free(quadx_rti *c);",
             "",
         ]
     if exp.linear_mpc is not None:
@@ -331,6 +368,52 @@ def _source(exp: Export, wrappers: list[tuple[str, str, ca.Function]]) -> str:
         "}",
         "",
     ]
+    if exp.rti is not None:
+        cg = exp.rti.function.name()
+        lines += [
+            "int quadx_rti_init(quadx_rti *c) {",
+            f"    {cg}_incref();",
+            f"    c->mem = {cg}_checkout();",
+            "    if (c->mem < 0) return 1;",
+            "    quadx_rti_reset(c);",
+            "    return 0;",
+            "}",
+            "",
+            "void quadx_rti_reset(quadx_rti *c) {",
+            "    memset(c->w, 0, sizeof c->w);",
+            "    c->warm = 0.0;",
+            "}",
+            "",
+            "int quadx_rti_step(quadx_rti *c, const double x[12], const double x_ref[], double u[4]) {",
+            "    int flag, i;",
+            "    c->arg[0] = x;",
+            "    c->arg[1] = x_ref;",
+            "    c->arg[2] = c->w;",
+            "    c->arg[3] = &c->warm;",
+            "    c->res[0] = u;",
+            "    c->res[1] = c->w_next;",
+            f"    flag = {cg}(c->arg, c->res, c->iw, c->work, c->mem);",
+            "    for (i = 0; i < 4; ++i) {",
+            "        if (!isfinite(u[i])) flag = flag ? flag : 2;",
+            "    }",
+            "    for (i = 0; i < QUADX_RTI_NW; ++i) {",
+            "        if (!isfinite(c->w_next[i])) flag = flag ? flag : 2;",
+            "    }",
+            "    if (flag != 0) {",
+            "        c->warm = 0.0;",
+            "        return flag;",
+            "    }",
+            "    memcpy(c->w, c->w_next, sizeof c->w);",
+            "    c->warm = 1.0;",
+            "    return 0;",
+            "}",
+            "",
+            "void quadx_rti_free(quadx_rti *c) {",
+            f"    {cg}_release(c->mem);",
+            f"    {cg}_decref();",
+            "}",
+            "",
+        ]
     if exp.linear_mpc is not None:
         from quadx.codegen._linear_mpc_c import linear_mpc_c_source
 
@@ -492,10 +575,15 @@ def generate(
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt must be a positive finite step in s, got {dt!r}")
-    parts = tuple(PARTS if what is None else what)
+    from quadx.codegen._rti_c import hpipm_link_folder
+
+    hpipm = hpipm_link_folder()
+    parts = tuple(p for p in PARTS if p != "rti" or hpipm is not None) if what is None else tuple(what)
     unknown = sorted(set(parts) - set(PARTS))
     if unknown:
         raise ParameterError(f"unknown parts {unknown}; known: {list(PARTS)}")
+    if "rti" in parts and hpipm is None:
+        raise ParameterError("the rti part links HPIPM and BLASFEO, not found in the CasADi package")
     parts = tuple(p for p in PARTS if p in parts or p == "model")
     out = _prepare(out_dir)
     exp = Export(out_dir=out, params=params, dt=dt, parts=parts, functions=model_functions(params, dt), label=label)
@@ -508,6 +596,12 @@ def generate(
 
             nmpc_settings = replace(task_b_settings(), dt=dt)
         exp.nmpc = build_nmpc_step(params, nmpc_settings)
+    if "rti" in parts:
+        from dataclasses import replace
+
+        from quadx.codegen._rti_c import build_rti_step
+
+        exp.rti = build_rti_step(params, replace(task_b_settings(), dt=dt) if nmpc_settings is None else nmpc_settings)
     if "linear-mpc" in parts:
         from quadx.codegen._linear_mpc_c import linear_mpc_controller, linear_mpc_settings, write_osqp
 
@@ -517,6 +611,11 @@ def generate(
     files = exp.files
     for part, funs in exp.casadi_functions().items():
         exp.sources[part] = _generate_casadi(out, f"quadx_{part}_gen", funs, files)
+    if exp.rti is not None:
+        from quadx.codegen._rti_c import patch_hpipm_source
+
+        src = exp.sources["rti"]
+        src.write_text(patch_hpipm_source(src.read_text(), hpipm))
     wrappers = [(e.c_name, e.summary, e.function) for e in exp.functions]
     if exp.lqr_function is not None:
         wrappers.append(
@@ -532,6 +631,8 @@ def generate(
         osqp_objs = " ".join(osqp_objects(exp))
         osqp_inc = " ".join(OSQP_INCLUDES) if exp.osqp_files else ""
         values = {"GEN_OBJS": gen_objs, "LIBS": libs, "OSQP_OBJS": osqp_objs, "OSQP_INC": osqp_inc}
+        values["HPIPM_DIR"] = hpipm if exp.rti is not None else ""
+        values["HPIPM_LIBS"] = "-L$(HPIPM_DIR) -lhpipm -lblasfeo -Wl,-rpath,$(HPIPM_DIR)" if exp.rti is not None else ""
         _write(out / "Makefile", _fill(_template("Makefile"), values), files)
     manifest = {
         "files": [f.name for f in files if f.parent == out],

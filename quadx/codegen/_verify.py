@@ -8,7 +8,8 @@ Three comparisons, each with the bar of the C-export issue:
 * the C LQR law against :class:`quadx.linearize.LQRController`, the C NMPC step against the same
   step Function evaluated by CasADi from Python, on the same inputs, and the C linear MPC
   (OSQP's embedded solver, through ``ctypes``) against :class:`quadx.mpc.LinearMPC` along the
-  same sequence of states (its warm start carries over) (rad/s, <= 1e-9);
+  same sequence of states (its warm start carries over), the C RTI step against its Function
+  in CasADi (rad/s, <= 1e-9);
 * the C closed loop (``quadx_demo``, plant = generated RK4) against
   :func:`quadx.sim.run_closed_loop` with the Python twins (max position difference, m, <= 1e-6).
 """
@@ -27,6 +28,7 @@ import numpy as np
 from quadx.codegen._compile import BuildResult
 from quadx.codegen._export import Export
 from quadx.codegen._nmpc_c import CodegenNMPC
+from quadx.codegen._rti_c import CodegenRTI
 from quadx.errors import QuadxError
 from quadx.mpc import figure8_reference, sample_reference
 from quadx.names import NU, NX
@@ -222,6 +224,34 @@ def _python_nmpc(exp: Export, steps: int):
     return res, calls, outs
 
 
+def _python_rti(exp: Export, steps: int):
+    """A Python-driven closed loop of the RTI step, recording every call's inputs and command."""
+    step = exp.rti
+    ref = figure8_reference()
+    calls: list[list[Any]] = []
+    outs: list[np.ndarray] = []
+
+    def recording(*args):
+        res = step.function(*args)
+        calls.append([np.array(a, dtype=float) for a in args])
+        outs.append(np.asarray(res[0], dtype=float).ravel())
+        return res
+
+    ctrl = CodegenRTI(step, ref, function=recording)
+    res = run_closed_loop(exp.params, ctrl, _task_b_x0(), steps * step.settings.dt, step.settings.dt, reference=ref)
+    return res, calls, outs
+
+
+def _check_replay(fun: ca.Function, library, calls, outs) -> float:
+    """Replay recorded inputs through the compiled ``fun``; largest command difference (rad/s)."""
+    ext = ca.external(fun.name(), str(library))
+    worst = 0.0
+    for args, u_py in zip(calls, outs, strict=True):
+        u_c = np.asarray(ext(*args)[0], dtype=float).ravel()
+        worst = max(worst, float(np.max(np.abs(u_c - u_py))))
+    return worst
+
+
 def _check_nmpc(exp: Export, built: BuildResult, calls, outs) -> float:
     """Replay the recorded inputs through the compiled library; largest command difference."""
     ext = ca.external(exp.nmpc.function.name(), str(built.libraries["nmpc"]))
@@ -339,6 +369,11 @@ def verify(
         out.controllers["nmpc"] = _check_nmpc(exp, built, calls, outs)
         if "demo" in built.executables:
             out.closed_loop["nmpc"] = _check_closed_loop(built, "nmpc", res)
+    if exp.rti is not None:
+        res, calls, outs = _python_rti(exp, steps)
+        out.controllers["rti"] = _check_replay(exp.rti.function, built.libraries["rti"], calls, outs)
+        if "demo" in built.executables:
+            out.closed_loop["rti"] = _check_closed_loop(built, "rti", res)
     if exp.linear_mpc is not None:
         res = _python_linear_mpc(exp, steps)
         out.controllers["linear-mpc"] = _check_linear_mpc(exp, built, res)

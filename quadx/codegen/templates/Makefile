@@ -9,13 +9,15 @@ CC ?= cc
 CFLAGS ?= -O2 -ffp-contract=off -fno-math-errno
 WARNINGS = -Wall -Wextra
 GEN_WARNINGS = -Wall -Wextra -Wno-unused-parameter
-LDLIBS = -lm
-
 GEN_OBJS = @GEN_OBJS@
 # OSQP's generated embedded solver (the linear MPC), when exported.
 OSQP_INC = @OSQP_INC@
 OSQP_OBJS = @OSQP_OBJS@
 OBJS = build/quadx.o $(GEN_OBJS) $(OSQP_OBJS)
+# HPIPM and BLASFEO (the RTI's QP solver), from the CasADi Python package, when the RTI is exported.
+HPIPM_DIR = @HPIPM_DIR@
+HPIPM_LIBS = @HPIPM_LIBS@
+LDLIBS = $(HPIPM_LIBS) -lm
 
 all: quadx_demo quadx_bench
 
@@ -25,7 +27,7 @@ build:
 	mkdir -p build
 
 build/%_gen.o: %_gen.c | build
-	$(CC) $(CFLAGS) -fPIC $(GEN_WARNINGS) -c $< -o $@
+	$(CC) $(CFLAGS) -fPIC $(GEN_WARNINGS) $(if $(HPIPM_DIR),-I$(HPIPM_DIR)/include) -c $< -o $@
 
 build/osqp/%.o: osqp/%.c | build
 	mkdir -p $(dir $@)

@@ -16,7 +16,7 @@ static double now_s(void) {
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
-#if QUADX_HAS_NMPC || QUADX_HAS_LINEAR_MPC
+#if QUADX_HAS_NMPC || QUADX_HAS_RTI || QUADX_HAS_LINEAR_MPC
 static int cmp_double(const void *a, const void *b) {
     double x = *(const double *)a, y = *(const double *)b;
     return (x > y) - (x < y);
@@ -69,7 +69,7 @@ static double best_ns_lqr(long calls, int batches) {
 
 int main(int argc, char **argv) {
     long calls = argc > 1 ? strtol(argv[1], NULL, 10) : 200000;
-#if QUADX_HAS_NMPC || QUADX_HAS_LINEAR_MPC
+#if QUADX_HAS_NMPC || QUADX_HAS_RTI || QUADX_HAS_LINEAR_MPC
     long steps = argc > 2 ? strtol(argv[2], NULL, 10) : 200;
 #else
     (void)argc;
@@ -108,6 +108,34 @@ int main(int argc, char **argv) {
         }
         printf(",\n  \"nmpc_failures\": %d,\n  \"nmpc_steps\": %ld", failures, steps);
         quadx_nmpc_free(&nmpc);
+        free(times);
+    }
+#endif
+#if QUADX_HAS_RTI
+    {
+        static quadx_rti rti;
+        static double horizon[QUADX_NX * (QUADX_RTI_N + 1)];
+        double x[QUADX_NX] = {0.0}, x_next[QUADX_NX], u[QUADX_NU];
+        double *times = malloc(sizeof(double) * (size_t)steps);
+        long k;
+        int i, failures = 0;
+        if (times == NULL || steps < 2 || quadx_rti_init(&rti) != 0) return 1;
+        x[2] = 1.0;
+        for (k = 0; k < steps; ++k) {
+            double t = (double)k * QUADX_DT, t0;
+            int j;
+            for (j = 0; j <= QUADX_RTI_N; ++j) quadx_figure8_reference(t + QUADX_DT * (double)j, horizon + QUADX_NX * j);
+            t0 = now_s();
+            failures += quadx_rti_step(&rti, x, horizon, u) != 0;
+            times[k] = now_s() - t0;
+            quadx_rk4_step(x, u, x_next);
+            for (i = 0; i < QUADX_NX; ++i) x[i] = x_next[i];
+        }
+        qsort(times + 1, (size_t)(steps - 1), sizeof(double), cmp_double);
+        printf(",\n  \"rti_median_us\": %.6g", times[1 + (steps - 1) / 2] * 1e6);
+        printf(",\n  \"rti_max_us\": %.6g", times[steps - 1] * 1e6);
+        printf(",\n  \"rti_failures\": %d", failures);
+        quadx_rti_free(&rti);
         free(times);
     }
 #endif

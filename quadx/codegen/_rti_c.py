@@ -1,0 +1,234 @@
+"""The RTI NMPC (one Gauss-Newton SQP step per sample, QP by HPIPM) in C, linked against HPIPM.
+
+The step is :meth:`quadx.mpc.RTIFunctions.step_function` (the RTI engineer's preparation and
+feedback phases in one symbolic Function, CasADi's ``hpipm`` conic with the OCP's stage
+structure given explicitly), wrapped here as ``quadx_cg_rti_step(x, x_ref, w, warm) -> (u,
+w_next)``: with ``warm = 0`` it linearises at the measured state with hover inputs, otherwise at
+the previous solution shifted by one interval; the command is clipped to the rotor limits.
+
+Not self-contained like the SQP step: CasADi's generated code calls HPIPM, so the build links
+``libhpipm`` and ``libblasfeo`` (shipped inside the CasADi Python package, whose folder the
+Makefile names). In exchange it is about ten times faster than the SQP step.
+
+Why this works where "generated hpipm returned failed solves": CasADi's hpipm interface needs
+variables ordered [x0 u0 x1 u1 ...] and constraints [gap0 lincon0 gap1 ...]; the RTI QP has
+only the gaps (the first state is fixed by its bounds) and gives N, nx, nu, ng explicitly.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import re
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.model import check_state
+from quadx.mpc import (
+    NMPCSettings,
+    RTISettings,
+    build_rti_functions,
+    build_shooting_nlp,
+    lqr_terminal_cost,
+    sample_reference,
+)
+from quadx.mpc._ocp import ShootingNLP
+from quadx.names import NU, NX
+from quadx.params import QuadParams
+from quadx.sim import StepRecord
+
+__all__ = ["CodegenRTI", "RTIStep", "build_rti_step", "hpipm_link_folder", "patch_hpipm_source"]
+
+_D, _I = ctypes.c_double, ctypes.c_int
+
+
+class _IpmArg(ctypes.Structure):
+    """``struct d_ocp_qp_ipm_arg`` of the HPIPM bundled with CasADi (``hpipm_d_ocp_qp_ipm.h``)."""
+
+    _fields_ = [
+        *[(n, _D) for n in ("mu0", "alpha_min", "res_g_max", "res_b_max", "res_d_max", "res_m_max")],
+        *[(n, _D) for n in ("dual_gap_max", "reg_prim", "lam_min", "t_min", "tau_min", "lam0_min", "t0_min")],
+        *[(n, _I) for n in ("iter_max", "stat_max", "pred_corr", "cond_pred_corr", "itref_pred_max")],
+        *[(n, _I) for n in ("itref_corr_max", "warm_start", "square_root_alg", "lq_fact", "abs_form")],
+        *[(n, _I) for n in ("comp_dual_sol_eq", "comp_res_exit", "comp_res_pred", "split_step")],
+        *[(n, _I) for n in ("var_init_scheme", "t_lam_min", "t0_init", "update_fact_exit", "mode")],
+        ("memsize", ctypes.c_size_t),
+    ]
+
+
+def patch_hpipm_source(source: str, folder: str) -> str:
+    """Initialise the HPIPM options CasADi 3.8's generated code leaves unset.
+
+    CasADi's code generator fills ``p.hpipm_options`` field by field but skips ``dual_gap_max``,
+    ``lam0_min``, ``t0_min``, ``t0_init`` and ``update_fact_exit``, so they hold whatever the
+    stack held: HPIPM then misses its exit test, reports max-iterations and the generated solver
+    returns -1 (the "failed solves" of generated hpipm). The CasADi plugin starts from HPIPM's
+    ``d_ocp_qp_ipm_arg_set_default(mode)``; this writes those defaults (read from the very
+    library the code links) for every field the generated code does not assign.
+
+    Parameters
+    ----------
+    source : str
+        CasADi-generated C holding an hpipm conic.
+    folder : str
+        Folder of ``libhpipm.so`` (:func:`hpipm_link_folder`).
+    """
+    modes = sorted(set(re.findall(r"p\.hpipm_options\.mode = (\d+);", source)))
+    if not modes:
+        return source
+    lib = ctypes.CDLL(os.path.join(folder, "libhpipm.so"))
+    for mode in modes:
+        arg = _IpmArg()
+        lib.d_ocp_qp_ipm_arg_set_default(int(mode), ctypes.byref(arg))
+        anchor = f"  p.hpipm_options.mode = {mode};\n"
+        extra = []
+        for name, kind in _IpmArg._fields_:
+            if name == "memsize" or f"p.hpipm_options.{name} =" in source:
+                continue
+            value = getattr(arg, name)
+            extra.append(f"  p.hpipm_options.{name} = {repr(float(value)) if kind is _D else int(value)};\n")
+        source = source.replace(anchor, anchor + "".join(extra))
+    return source
+
+
+def hpipm_link_folder() -> str | None:
+    """The folder holding CasADi's ``libhpipm.so``, ``libblasfeo.so`` and their headers, or None."""
+    folder = os.path.dirname(ca.__file__)
+    needed = ("libhpipm.so", "libblasfeo.so", os.path.join("include", "hpipm_d_ocp_qp.h"))
+    return folder if all(os.path.exists(os.path.join(folder, n)) for n in needed) else None
+
+
+@dataclass(frozen=True, eq=False)
+class RTIStep:
+    """The generated RTI step and what its wrapper needs.
+
+    Attributes
+    ----------
+    function : casadi.Function
+        ``(x (12), x_ref (12 x N+1), w (n_w), warm) -> (u (4), w_next (n_w))``.
+    ocp : ShootingNLP
+        The NLP whose QP it solves once per step.
+    settings : NMPCSettings
+        Horizon, sample time, weights.
+    rti : RTISettings
+        HPIPM's mode, tolerance and iteration limit.
+    """
+
+    function: ca.Function
+    ocp: ShootingNLP
+    settings: NMPCSettings
+    rti: RTISettings
+
+    @property
+    def N(self) -> int:
+        """Horizon, intervals."""
+        return self.settings.N
+
+    @property
+    def n_w(self) -> int:
+        """Decision variables."""
+        return self.ocp.n_w
+
+
+def build_rti_step(
+    params: QuadParams,
+    settings: NMPCSettings,
+    rti: RTISettings | None = None,
+    *,
+    name: str = "quadx_cg_rti_step",
+) -> RTIStep:
+    """Build the RTI step Function (CasADi's hpipm conic), ready for C generation.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The prediction model's vehicle.
+    settings : NMPCSettings
+        The problem (task B's by default in the export); ``compiled`` is ignored.
+    rti : RTISettings, optional
+        QP settings; default :class:`quadx.mpc.RTISettings` with ``qp_solver="hpipm"``.
+    name : str
+        The Function's (and generated C entry point's) name.
+
+    Returns
+    -------
+    RTIStep
+    """
+    from dataclasses import fields, replace
+
+    if not isinstance(settings, NMPCSettings):
+        raise ParameterError(f"settings must be an NMPCSettings, got {type(settings).__name__}")
+    rti = RTISettings(qp_solver="hpipm") if rti is None else replace(rti, qp_solver="hpipm")
+    local = NMPCSettings(**{**{f.name: getattr(settings, f.name) for f in fields(settings)}, "compiled": False})
+    Q_e = local.Q_e if local.Q_e is not None else lqr_terminal_cost(params, local)
+    ocp = build_shooting_nlp(params, local, Q_e)
+    inner = build_rti_functions(ocp, local.N, rti, compiled=False).step_function(ocp)
+    N = local.N
+    x, x_ref = ca.MX.sym("x", NX), ca.MX.sym("x_ref", NX, N + 1)
+    w, warm = ca.MX.sym("w", ocp.n_w), ca.MX.sym("warm")
+    xs = x / ca.DM(ocp.x_scale)
+    w_cold = ca.vertcat(*([ca.vertcat(xs, ca.DM.zeros(NU))] * N), xs)
+    u0, w_next, _ = inner(ca.if_else(warm, w, w_cold), ca.vec(x_ref), x, warm)
+    u = ca.fmin(ca.fmax(u0, params.omega_min), params.omega_max)
+    function = ca.Function(name, [x, x_ref, w, warm], [u, w_next], ["x", "x_ref", "w", "warm"], ["u", "w_next"])
+    return RTIStep(function=function, ocp=ocp, settings=local, rti=rti)
+
+
+class CodegenRTI:
+    """Drive an :class:`RTIStep` Function from Python: a :class:`quadx.sim.Controller`.
+
+    The same state machine as the generated C wrapper ``quadx_rti_step``: the first call (and
+    the first after :meth:`reset` or a failed step) starts cold.
+
+    Parameters
+    ----------
+    step : RTIStep
+        The step (its ``function`` is used unless ``function`` is given).
+    reference : callable
+        ``reference(t) -> x_ref`` (12,), sampled at t + j dt, j = 0..N.
+    function : casadi.Function, optional
+        A Function with the same signature, e.g. ``casadi.external`` of the compiled C.
+
+    Attributes
+    ----------
+    last_step : StepRecord
+        ``solve_s`` of the call; ``success`` False if the command or the plan is not finite.
+    """
+
+    def __init__(self, step: RTIStep, reference: Callable[[float], np.ndarray], *, function=None) -> None:
+        if not isinstance(step, RTIStep):
+            raise ParameterError(f"step must be an RTIStep, got {type(step).__name__}")
+        if not callable(reference):
+            raise ParameterError("reference must be a callable t -> x_ref (12,)")
+        self.step = step
+        self.reference = reference
+        self.function = step.function if function is None else function
+        self._offsets = step.settings.dt * np.arange(step.N + 1)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the previous solution: the next step starts cold."""
+        self._w = np.zeros(self.step.n_w)
+        self._warm = 0.0
+        self.last_step = StepRecord()
+
+    def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s)."""
+        x = check_state(x, name="x")
+        X_ref = sample_reference(self.reference, float(t) + self._offsets)
+        t0 = time.perf_counter()
+        u, w = self.function(x, X_ref.T, self._w, self._warm)
+        solve_s = time.perf_counter() - t0
+        u, w = np.asarray(u, dtype=float).ravel(), np.asarray(w, dtype=float).ravel()
+        ok = bool(np.isfinite(u).all() and np.isfinite(w).all())
+        if ok:
+            self._w, self._warm = w, 1.0
+        else:
+            self._warm = 0.0
+        self.last_step = StepRecord(status="ok" if ok else "non-finite", success=ok, solve_s=solve_s)
+        return u
