@@ -13,10 +13,11 @@ def add_parser(sub) -> None:
     """Register ``quadx codegen``."""
     p = sub.add_parser(
         "codegen",
-        help="export the model, the LQR law and an NMPC step as C",
-        description="Write C for the model's Functions, the LQR law and an NMPC step (SQP with qrqp, "
-        "no Python or solver library needed), with a readable quadx.h, an example closed loop (main.c) "
-        "and a Makefile. --compile builds it, --verify compares it with Python.",
+        help="export the model, the LQR law and the MPCs as C",
+        description="Write C for the model's Functions, the LQR law, an NMPC step (SQP with qrqp, no "
+        "Python or solver library needed), the RTI NMPC (HPIPM linked) and the linear MPC (OSQP's "
+        "embedded solver), with a readable quadx.h, an example closed loop (main.c) and a Makefile. "
+        "--compile builds it, --verify compares it with Python.",
         epilog="example: quadx codegen --out build/c --compile --verify --json",
     )
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (required)")
@@ -44,6 +45,8 @@ def run(args: argparse.Namespace) -> int:
         "max_abs_error_controllers": None,
         "closed_loop_max_position_diff_m": None,
         "nmpc_solver": "sqpmethod + qrqp (CasADi-generated, self-contained)" if exp.nmpc is not None else None,
+        "rti_solver": "Gauss-Newton RTI + HPIPM (CasADi-generated, links libhpipm)" if exp.rti is not None else None,
+        "linear_mpc_solver": "OSQP embedded (OSQP codegen)" if exp.linear_mpc is not None else None,
     }
     code = 0
     if args.compile or args.verify:
