@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from quadx.linearize import LQRController, design_lqr
-from quadx.mpc import NMPC, NMPCSettings, figure8_reference
+from quadx.mpc import NMPC, RTI, LinearMPC, NMPCSettings, figure8_reference
 from quadx.params import QuadParams
 from quadx.sim import ClosedLoopResult, hover_reference, run_closed_loop, tilted_state
 
@@ -39,7 +39,7 @@ _SUMMARY_KEYS = (
 
 @dataclass
 class DemoRuns:
-    """The demo's flights by name (``"lqr-hover"``, ``"nmpc-figure8"``) and their summary.
+    """The demo's flights by name (``"lqr-hover"``, ``"nmpc-figure8"``, ...) and their summary.
 
     Attributes
     ----------
@@ -90,7 +90,8 @@ def run_demo(
         LQR flight, s (sample time :data:`LQR_DT`). It starts 0.5 m from :data:`DEMO_HOVER`,
         0.3 m low, tilted 20 deg away from the target and yawed 30 deg.
     figure8_duration : float
-        NMPC flight on benchmark task B's figure-eight (dt 0.05 s, N = 20), from rest at (0, 0, 1), s.
+        Flights on benchmark task B's figure-eight (dt 0.05 s, N = 20) from rest at (0, 0, 1), s:
+        the IPOPT NMPC, its real-time iteration (RTI, HPIPM) and the linear MPC (OSQP).
     progress : bool
         Progress bars on stderr.
 
@@ -114,14 +115,19 @@ def run_demo(
     )
     demo.wall_s["lqr-hover"] = time.perf_counter() - t0
 
-    t0 = time.perf_counter()
     settings = NMPCSettings()
     eight = figure8_reference()
-    nmpc = NMPC(params, eight, settings=settings)
     x0 = np.zeros(12)
     x0[2] = 1.0
-    demo.runs["nmpc-figure8"] = run_closed_loop(
-        params, nmpc, x0, figure8_duration, settings.dt, reference=eight, progress=progress
-    )
-    demo.wall_s["nmpc-figure8"] = time.perf_counter() - t0
+    makers = {
+        "nmpc-figure8": lambda: NMPC(params, eight, settings=settings),
+        "rti-figure8": lambda: RTI(params, eight, settings=settings),
+        "linear-mpc-figure8": lambda: LinearMPC(params, eight),
+    }
+    for name, make in makers.items():
+        t0 = time.perf_counter()
+        demo.runs[name] = run_closed_loop(
+            params, make(), x0, figure8_duration, settings.dt, reference=eight, progress=progress
+        )
+        demo.wall_s[name] = time.perf_counter() - t0
     return demo

@@ -23,3 +23,6 @@ def test_demo_writes_figures_and_summary(tmp_path, capsys):
     assert lqr["converged"] and lqr["final_position_error_m"] < 0.01 and lqr["saturation_fraction"] < 0.5
     assert nmpc["rmse_m"] < 0.1 and nmpc["fallbacks"] == 0 and not nmpc["diverged"]
     assert nmpc["solve_ms"]["median"] > 0
+    for name in ("rti-figure8", "linear-mpc-figure8"):
+        run = summary["runs"][name]
+        assert run["rmse_m"] < 0.12 and run["fallbacks"] == 0 and not run["diverged"], name

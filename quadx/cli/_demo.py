@@ -14,10 +14,10 @@ def add_parser(sub) -> None:
     """Register ``quadx demo``."""
     p = sub.add_parser(
         "demo",
-        help="hover LQR and figure-eight NMPC, figures and summary.json in ./quadx-demo/",
+        help="hover LQR and figure-eight NMPC/RTI/linear MPC; figures and summary.json in ./quadx-demo/",
         description="The main job: the Crazyflie flies back to hover under LQR from a disturbed start and "
-        "tracks a figure-eight under the IPOPT NMPC; writes a 3D path, state and rotor-speed plots, a "
-        "solve-time histogram, an animation (GIF) and summary.json.",
+        "tracks a figure-eight under the IPOPT NMPC, its real-time iteration and the linear MPC; writes a "
+        "3D path, state and rotor-speed plots, a solve-time histogram, an animation (GIF) and summary.json.",
         epilog="example: quadx demo --out quadx-demo",
     )
     add_params_arguments(p)
@@ -40,7 +40,15 @@ def run(args: argparse.Namespace) -> int:
     runs = demo.runs
     files = {
         "path_3d": save_figure(
-            path3d_figure({"nmpc": runs["nmpc-figure8"]}, title="figure-eight, NMPC (IPOPT)"), out / "path_3d.png"
+            path3d_figure(
+                {
+                    "nmpc (IPOPT)": runs["nmpc-figure8"],
+                    "rti (HPIPM)": runs["rti-figure8"],
+                    "linear mpc (OSQP)": runs["linear-mpc-figure8"],
+                },
+                title="figure-eight: NMPC, RTI and linear MPC",
+            ),
+            out / "path_3d.png",
         ),
         "nmpc_states": save_figure(
             trajectory_figure(runs["nmpc-figure8"], title="NMPC on the figure-eight"), out / "nmpc_states.png"
@@ -49,7 +57,15 @@ def run(args: argparse.Namespace) -> int:
             trajectory_figure(runs["lqr-hover"], title="LQR back to hover"), out / "lqr_states.png"
         ),
         "solve_times": save_figure(
-            solve_time_figure({"nmpc-ipopt": runs["nmpc-figure8"], "lqr": runs["lqr-hover"]}), out / "solve_times.png"
+            solve_time_figure(
+                {
+                    "nmpc-ipopt": runs["nmpc-figure8"],
+                    "rti-hpipm": runs["rti-figure8"],
+                    "linear-mpc-osqp": runs["linear-mpc-figure8"],
+                    "lqr": runs["lqr-hover"],
+                }
+            ),
+            out / "solve_times.png",
         ),
     }
     if not args.no_animation:
