@@ -1,9 +1,12 @@
 """Simulation benchmarks: ``sim/rk4-rollout``.
 
 A 10 s rollout at dt = 1 ms (10,000 RK4 steps, the whole trajectory returned as an array) of the
-Crazyflie from hover with rotors 1 and 3 at omega_h + 1 rad/s (a slow climb that spins up in
-yaw, so the attitude trigonometry is exercised), rotors 2 and 4 at omega_h, measured side by side with the
-slower ways to do the same: a CasADi Function called per step from Python,
+Crazyflie from hover under a small constant offset (rotors 1 and 3 at omega_h + 1 rad/s: a slow
+climb that spins up in yaw) plus a 0.5 rad/s, 1 Hz differential wobble that rolls and pitches
+the vehicle by up to about 4 deg, so every sine and cosine of the attitude is a real one (the
+level climb alone, reported as ``steps_per_s_level``, keeps roll and pitch at exactly zero and
+runs faster). Measured side by side with the slower ways to do the same: a CasADi Function
+called per step from Python,
 CasADi's virtual machine running the ``mapaccum`` rollout, and the compiled rollout converted to
 numpy through a DM (instead of written in place through ``Function.buffer()``).
 """
@@ -26,11 +29,15 @@ def bench_rk4_rollout(quick: bool = False) -> dict:
     params = QuadParams.preset("crazyflie")
     n = 2000 if quick else N_STEPS
     x0 = np.zeros(12)
-    U = np.full((n, 4), params.omega_h)
-    U[:, [0, 2]] += 1.0
+    level = np.full((n, 4), params.omega_h)
+    level[:, [0, 2]] += 1.0
+    phase = 2 * np.pi * np.arange(n) * DT
+    wobble = 0.5 * np.column_stack([np.sin(phase), -np.sin(phase), np.cos(phase), -np.cos(phase)])
+    U = level + wobble
 
     ours = best_time(lambda: simulate(params, x0, U, DT, "rk4", compiled=True))
-    figures: dict = {"steps_per_s": n / ours, "n_steps": n, "dt_s": DT}
+    ours_level = best_time(lambda: simulate(params, x0, level, DT, "rk4", compiled=True))
+    figures: dict = {"steps_per_s": n / ours, "steps_per_s_level": n / ours_level, "n_steps": n, "dt_s": DT}
 
     vm = rollout_function(params, DT, "rk4", 1, n, False)
     compiled = rollout_function(params, DT, "rk4", 1, n, True)
