@@ -41,8 +41,7 @@ import scipy.sparse as sp
 
 from quadx.errors import ParameterError
 from quadx.model import check_state
-from quadx.mpc._fallback import PlanFallback
-from quadx.mpc._nmpc import NMPCPrediction, lqr_terminal_cost
+from quadx.mpc._nmpc import NMPCPrediction, mpc_setup
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
 from quadx.mpc._settings import DEFAULT_Q, DEFAULT_R, weight_matrix
 from quadx.names import NU, NX, STATE_INDEX
@@ -55,10 +54,7 @@ log = logging.getLogger(__name__)
 
 
 def _weight(value: Any, n: int, name: str) -> np.ndarray:
-    try:
-        return weight_matrix(value, n, name)
-    except ParameterError as exc:
-        raise ParameterError(str(exc).replace("NMPCSettings.", "LinearMPCSettings.")) from None
+    return weight_matrix(value, n, name, owner="LinearMPCSettings")
 
 
 @dataclass(frozen=True, eq=False)
@@ -340,24 +336,10 @@ class LinearMPC:
         terminal_cost=None,
         fallback: Controller | str | None = "lqr",
     ) -> None:
-        if not isinstance(params, QuadParams):
-            raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
-        settings = LinearMPCSettings() if settings is None else settings
-        if not isinstance(settings, LinearMPCSettings):
-            raise ParameterError(f"settings must be a LinearMPCSettings, got {type(settings).__name__}")
-        if reference is not None and not callable(reference):
-            raise ParameterError("reference must be a callable t -> x_ref (12,)")
-        self.params, self.settings, self.reference = params, settings, reference
-        if terminal_cost is not None:
-            Q_e = _weight(terminal_cost, NX, "Q_e")
-        elif settings.Q_e is not None:
-            Q_e = settings.Q_e
-        else:
-            Q_e = lqr_terminal_cost(params, settings)  # type: ignore[arg-type]  # uses Q, R, dt only
-        self.Q_e = Q_e
-        self._fallback = PlanFallback(params, fallback)
-        if reference is not None:
-            self._fallback.bind(reference)
+        settings, Q_e, self._fallback = mpc_setup(
+            params, reference, settings, LinearMPCSettings, terminal_cost, fallback
+        )
+        self.params, self.settings, self.reference, self.Q_e = params, settings, reference, Q_e
 
         self.qp = build_linear_mpc_qp(params, settings, Q_e)
         self.osqp_settings: dict[str, Any] = {

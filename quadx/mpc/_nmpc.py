@@ -31,12 +31,12 @@ from quadx.model import check_state
 from quadx.mpc._fallback import PlanFallback
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
-from quadx.mpc._settings import NMPCSettings
+from quadx.mpc._settings import NMPCSettings, weight_matrix
 from quadx.names import NX, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import Controller, StepRecord
 
-__all__ = ["NMPC", "NMPCPrediction", "ipopt_options", "lqr_terminal_cost"]
+__all__ = ["NMPC", "NMPCPrediction", "ipopt_options", "lqr_terminal_cost", "mpc_setup"]
 
 #: IPOPT statuses after which the returned iterate is still a good place to continue from.
 _RESUMABLE = frozenset({"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"})
@@ -103,6 +103,48 @@ def lqr_terminal_cost(params: QuadParams, settings: NMPCSettings) -> np.ndarray:
     from quadx.linearize import design_lqr
 
     return np.asarray(design_lqr(params, Q=settings.Q, R=settings.R, dt=settings.dt).S, dtype=float)
+
+
+def mpc_setup(params, reference, settings, settings_cls: type, terminal_cost, fallback):
+    """The checks and defaults every MPC controller's constructor shares.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The prediction model's vehicle.
+    reference : callable or None
+        ``reference(t) -> x_ref`` (12,).
+    settings : settings_cls or None
+        The controller's settings (``None``: ``settings_cls()``).
+    settings_cls : type
+        The settings class (``NMPCSettings``, ``LinearMPCSettings``); it has ``Q``, ``R``, ``dt``, ``Q_e``.
+    terminal_cost : array_like or None
+        Terminal weight overriding ``settings.Q_e``; without either, :func:`lqr_terminal_cost`.
+    fallback : Controller or None or "lqr"
+        See :class:`quadx.mpc._fallback.PlanFallback`.
+
+    Returns
+    -------
+    (settings, Q_e, PlanFallback)
+    """
+    if not isinstance(params, QuadParams):
+        raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
+    settings = settings_cls() if settings is None else settings
+    if not isinstance(settings, settings_cls):
+        article = "an" if settings_cls.__name__[0] in "AEIOUN" else "a"
+        raise ParameterError(f"settings must be {article} {settings_cls.__name__}, got {type(settings).__name__}")
+    if reference is not None and not callable(reference):
+        raise ParameterError("reference must be a callable t -> x_ref (12,)")
+    if terminal_cost is not None:
+        Q_e = weight_matrix(terminal_cost, NX, "Q_e", owner=settings_cls.__name__)
+    elif settings.Q_e is not None:
+        Q_e = settings.Q_e
+    else:
+        Q_e = lqr_terminal_cost(params, settings)
+    plan_fallback = PlanFallback(params, fallback)
+    if reference is not None:
+        plan_fallback.bind(reference)
+    return settings, Q_e, plan_fallback
 
 
 @dataclass(frozen=True)
@@ -177,27 +219,8 @@ class NMPC:
         terminal_cost=None,
         fallback: Controller | str | None = "lqr",
     ) -> None:
-        if not isinstance(params, QuadParams):
-            raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
-        settings = NMPCSettings() if settings is None else settings
-        if not isinstance(settings, NMPCSettings):
-            raise ParameterError(f"settings must be an NMPCSettings, got {type(settings).__name__}")
-        if reference is not None and not callable(reference):
-            raise ParameterError("reference must be a callable t -> x_ref (12,)")
-        self.params = params
-        self.settings = settings
-        self.reference = reference
-        if terminal_cost is not None:
-            Q_e = NMPCSettings(Q_e=terminal_cost).Q_e
-        elif settings.Q_e is not None:
-            Q_e = settings.Q_e
-        else:
-            Q_e = lqr_terminal_cost(params, settings)
-        self.Q_e = Q_e
-
-        self._fallback = PlanFallback(params, fallback)
-        if reference is not None:
-            self._fallback.bind(reference)
+        settings, Q_e, self._fallback = mpc_setup(params, reference, settings, NMPCSettings, terminal_cost, fallback)
+        self.params, self.settings, self.reference, self.Q_e = params, settings, reference, Q_e
 
         self.ocp: ShootingNLP = build_shooting_nlp(params, settings, Q_e)
         base = {"print_time": False, "calc_lam_p": False, "error_on_fail": False, **self.ocp.solver_functions}

@@ -49,9 +49,8 @@ import numpy as np
 
 from quadx.errors import CompileError, ParameterError
 from quadx.model import check_state
-from quadx.mpc._fallback import PlanFallback
 from quadx.mpc._hpipm import HpipmOCP, hpipm_available
-from quadx.mpc._nmpc import NMPCPrediction, lqr_terminal_cost
+from quadx.mpc._nmpc import NMPCPrediction, mpc_setup
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
 from quadx.mpc._references import check_reference, hover_reference, sample_reference
 from quadx.mpc._settings import NMPCSettings
@@ -404,27 +403,12 @@ class RTI:
         terminal_cost=None,
         fallback: Controller | str | None = "lqr",
     ) -> None:
-        if not isinstance(params, QuadParams):
-            raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
-        settings = NMPCSettings() if settings is None else settings
-        if not isinstance(settings, NMPCSettings):
-            raise ParameterError(f"settings must be an NMPCSettings, got {type(settings).__name__}")
+        settings, Q_e, self._fallback = mpc_setup(params, reference, settings, NMPCSettings, terminal_cost, fallback)
         rti = RTISettings() if rti is None else rti
         if not isinstance(rti, RTISettings):
             raise ParameterError(f"rti must be an RTISettings, got {type(rti).__name__}")
-        if reference is not None and not callable(reference):
-            raise ParameterError("reference must be a callable t -> x_ref (12,)")
         self.params, self.settings, self.rti_settings, self.reference = params, settings, rti, reference
-        if terminal_cost is not None:
-            Q_e = NMPCSettings(Q_e=terminal_cost).Q_e
-        elif settings.Q_e is not None:
-            Q_e = settings.Q_e
-        else:
-            Q_e = lqr_terminal_cost(params, settings)
         self.Q_e = Q_e
-        self._fallback = PlanFallback(params, fallback)
-        if reference is not None:
-            self._fallback.bind(reference)
         # The IPOPT derivative Functions of the NLP are not needed here.
         self.ocp = build_shooting_nlp(params, dataclasses.replace(settings, block_derivatives=False), Q_e)
         compiled = settings.compiled is True

@@ -20,7 +20,7 @@ DEFAULT_Q: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 
 DEFAULT_R: float = 1e-6
 
 
-def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:
+def weight_matrix(value: Any, n: int, name: str, *, owner: str = "NMPCSettings") -> np.ndarray:
     """A symmetric positive semi-definite n x n weight from a scalar, a diagonal (n,) or a matrix.
 
     Parameters
@@ -31,6 +31,8 @@ def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:
         Size.
     name : str
         Field name for error messages.
+    owner : str
+        The settings class named in error messages (``owner.name``).
     """
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
@@ -38,11 +40,11 @@ def weight_matrix(value: Any, n: int, name: str) -> np.ndarray:
     elif arr.shape == (n,):
         arr = np.diag(arr)
     if arr.shape != (n, n) or not np.isfinite(arr).all():
-        raise ParameterError(f"NMPCSettings.{name} must be a finite scalar, ({n},) diagonal or ({n}, {n}) matrix")
+        raise ParameterError(f"{owner}.{name} must be a finite scalar, ({n},) diagonal or ({n}, {n}) matrix")
     if not np.allclose(arr, arr.T, rtol=1e-12, atol=0.0):
-        raise ParameterError(f"NMPCSettings.{name} must be symmetric")
+        raise ParameterError(f"{owner}.{name} must be symmetric")
     if np.linalg.eigvalsh(arr).min() < -1e-12 * max(1.0, float(np.abs(arr).max())):
-        raise ParameterError(f"NMPCSettings.{name} must be positive semi-definite")
+        raise ParameterError(f"{owner}.{name} must be positive semi-definite")
     out = np.array(arr, dtype=float)
     out.setflags(write=False)
     return out
