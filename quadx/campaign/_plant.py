@@ -18,7 +18,6 @@ effect on rotor thrust); rotor noise is white per sample (no motor dynamics).
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -28,11 +27,10 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quadx.errors import ParameterError
-from quadx.model import THETA_LIMIT, Method, build_model, check_state, make_step
+from quadx.model import Method, build_model, make_step
 from quadx.names import NP, NU, NX, PARAM_INDEX, STATE_INDEX
 from quadx.params import QuadParams
-from quadx.sim import ClosedLoopResult, Controller, StepRecord, closed_loop_metrics
+from quadx.sim import ClosedLoopResult, Controller, run_closed_loop
 
 __all__ = ["Disturbance", "fly_disturbed", "perturb_params", "spread_state", "wind_step"]
 
@@ -209,8 +207,8 @@ def fly_disturbed(
 ) -> ClosedLoopResult:
     """Fly ``controller`` on the disturbed plant for ``n_steps`` samples of ``dt`` s.
 
-    The same loop as :func:`quadx.sim.run_closed_loop` (the controller sees the true state,
-    its command is held over the sample) with wind and rotor noise on the plant side; ``U``
+    :func:`quadx.sim.run_closed_loop` with a plant of its own: wind and rotor noise act on the
+    plant side (the controller sees the true state, its command is held over the sample); ``U``
     logs the commands, the metrics are :func:`quadx.sim.closed_loop_metrics`.
 
     Parameters
@@ -236,42 +234,12 @@ def fly_disturbed(
     substeps : int
         Integrator steps per sample.
     """
-    x = check_state(x0)
     step = wind_step(params, float(dt), plant_method, substeps)
     wind = disturbance.wind_sequence(n_steps, dt, rng)
     noise = disturbance.rotor_noise_std_rad_s * rng.standard_normal((n_steps, NU))
     lo, hi = params.omega_min, params.omega_max
-    slack = 1e-9 * max(1.0, hi if math.isfinite(hi) else lo)  # as quadx.sim.run_closed_loop
-    t = np.arange(n_steps + 1) * dt
-    X, U, X_ref = np.empty((n_steps + 1, NX)), np.empty((n_steps, NU)), np.empty((n_steps + 1, NX))
-    X[0] = x
-    records: list[StepRecord] = []
-    controller.reset()
-    diverged, message, k_end = False, "", n_steps
-    for k in range(n_steps):
-        X_ref[k] = reference(float(t[k]))
-        u = np.asarray(controller(float(t[k]), X[k].copy()), dtype=float)
-        if u.shape != (NU,) or not np.isfinite(u).all():
-            raise ParameterError(f"controller returned {u!r} at step {k} (t = {t[k]:g} s): need 4 finite rotor speeds")
-        if (u < lo - slack).any() or (u > hi + slack).any():
-            raise ParameterError(
-                f"controller commanded {u.tolist()} rad/s at step {k} (t = {t[k]:g} s), outside "
-                f"[omega_min, omega_max] = [{lo:g}, {hi:g}]"
-            )
-        U[k] = u
-        rec = getattr(controller, "last_step", None)
-        records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
-        x_next = np.asarray(step(X[k], np.clip(u + noise[k], lo, hi), wind[k]), dtype=float).ravel()
-        if not np.isfinite(x_next).all() or abs(x_next[_ITHETA]) >= THETA_LIMIT:
-            diverged, k_end = True, k
-            message = f"plant left the model's domain at t = {t[k + 1]:g} s"
-            break
-        X[k + 1] = x_next
-    if diverged:
-        t, X, U, X_ref, records = t[: k_end + 1], X[: k_end + 1], U[:k_end], X_ref[: k_end + 1], records[:k_end]
-    X_ref[-1] = reference(float(t[-1]))
-    result = ClosedLoopResult(
-        t=t, X=X, U=U, X_ref=X_ref, records=records, dt=dt, params=params, diverged=diverged, message=message
-    )
-    result.metrics = closed_loop_metrics(result)
-    return result
+
+    def plant(k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        return step(x, np.clip(u + noise[k], lo, hi), wind[k])
+
+    return run_closed_loop(params, controller, x0, n_steps * dt, dt, reference=reference, plant=plant)

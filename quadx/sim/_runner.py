@@ -226,6 +226,7 @@ def run_closed_loop(
     settle_tol_m: float = SETTLE_TOL_M,
     reset: bool = True,
     progress: bool = False,
+    plant: Callable[[int, np.ndarray, np.ndarray], np.ndarray] | None = None,
 ) -> ClosedLoopResult:
     """Fly ``controller`` on the nonlinear model for ``duration`` s, sampling every ``dt`` s.
 
@@ -255,6 +256,10 @@ def run_closed_loop(
         Call ``controller.reset()`` first.
     progress : bool
         Show a progress bar on stderr.
+    plant : callable, optional
+        ``plant(k, x, u) -> x_next``: a plant of the caller's over sample ``k`` (e.g. with wind or
+        rotor noise, :func:`quadx.campaign.fly_disturbed`) in place of the model's step; the
+        controller, the checks, the log and the metrics stay this runner's.
 
     Returns
     -------
@@ -293,7 +298,12 @@ def run_closed_loop(
         raise ParameterError(f"duration ({duration} s) must be at least one sample time dt ({dt} s)")
     x = check_state(x0)
     ref = _reference_fn(reference, controller, x)
-    step = plant_step(params, dt, plant_method, substeps)
+    if plant is None:
+        step = plant_step(params, dt, plant_method, substeps)
+
+        def plant(k: int, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+            return step(x, u)
+
     lo, hi = params.omega_min, params.omega_max
     slack = _LIMIT_RTOL * max(1.0, hi if math.isfinite(hi) else lo)
 
@@ -326,7 +336,7 @@ def run_closed_loop(
         U[k] = u
         rec = getattr(controller, "last_step", None)
         records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
-        x_next = np.asarray(step(X[k], u), dtype=float).ravel()
+        x_next = np.asarray(plant(k, X[k], u), dtype=float).ravel()
         if not np.isfinite(x_next).all() or abs(x_next[_ITHETA]) >= THETA_LIMIT:
             diverged, k_end = True, k
             message = (
