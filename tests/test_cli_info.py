@@ -66,3 +66,14 @@ def test_every_subcommand_help_shows_an_example(capsys):
     for name in SUBCOMMANDS:
         text = sub.choices[name].format_help()
         assert "example: quadx " + name in text, name
+
+
+def test_simulate_plot_writes_states_path_and_solve_times(tmp_path, capsys):
+    plot = tmp_path / "run.png"
+    data = run_json(
+        capsys,
+        ["simulate", "--controller", "lqr", "--reference", "point", "--duration", "1", "--plot", str(plot), "--json"],
+    )
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["run.png", "run_path3d.png", "run_solve_times.png"]
+    assert data["plots"][0] == str(plot)

@@ -129,7 +129,13 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--plant", choices=("rk4", "euler", "cvodes"), default="rk4", help="plant integrator")
     p.add_argument("--out", default=None, metavar="FILE", help="save the run to an .npz file")
-    p.add_argument("--plot", default=None, metavar="FILE", help="save a trajectory figure (png, pdf, svg)")
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE",
+        help="save the states and rotor speeds to FILE, the 3D path to FILE_path3d and the solve-time "
+        "histogram to FILE_solve_times (png, pdf, svg)",
+    )
     p.add_argument("--progress", action="store_true", help="progress bar on stderr")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     p.set_defaults(func=run)
@@ -157,6 +163,11 @@ def simulate(params: QuadParams, args: argparse.Namespace):
     )
 
 
+def _sibling(path, tag: str):
+    """``run.png`` -> ``run_<tag>.png``: where the extra figures of ``--plot`` go."""
+    return path.with_name(f"{path.stem}_{tag}{path.suffix}")
+
+
 def run(args: argparse.Namespace) -> int:
     """Run ``quadx simulate``."""
     params = params_from_args(args)
@@ -175,11 +186,18 @@ def run(args: argparse.Namespace) -> int:
     if args.out:
         report["out"] = str(result.save(args.out))
     if args.plot:
-        from quadx.viz import save_figure, trajectory_figure
+        from pathlib import Path
 
-        report["plot"] = str(
-            save_figure(trajectory_figure(result, title=f"{args.controller} / {args.reference}"), args.plot)
-        )
+        from quadx.viz import path3d_figure, save_figure, solve_time_figure, trajectory_figure
+
+        plot = Path(args.plot)
+        label = f"{args.controller} / {args.reference}"
+        report["plot"] = str(save_figure(trajectory_figure(result, title=label), plot))
+        report["plots"] = [
+            report["plot"],
+            str(save_figure(path3d_figure({args.controller: result}, title=label), _sibling(plot, "path3d"))),
+            str(save_figure(solve_time_figure({args.controller: result}), _sibling(plot, "solve_times"))),
+        ]
     if result.diverged:
         print(f"quadx simulate: {result.message}", file=sys.stderr)
     if args.json:
