@@ -72,7 +72,7 @@ def dependency_figure(structure, *, title: str = "the web of equations, from the
     ax.set_ylim(-0.8, h + 0.8)
     ax.set_xticks([0.0, 1.0, 2.2, 3.4], ["inputs", "forces and moments", "derivatives", "states"])
     ax.set_yticks([])
-    ax.set_xlabel("stage of the model (dimensionless layout)")
+    ax.set_xlabel("stage of the model [-]")
     ax.set_title(title)
     ax.legend(loc="upper center", ncols=3, fontsize=8, bbox_to_anchor=(0.5, -0.09))
     return fig
