@@ -77,3 +77,15 @@ def test_simulate_plot_writes_states_path_and_solve_times(tmp_path, capsys):
     names = sorted(p.name for p in tmp_path.iterdir())
     assert names == ["run.png", "run_path3d.png", "run_solve_times.png"]
     assert data["plots"][0] == str(plot)
+
+
+def test_simulate_warns_about_a_continuous_lqr_sampled_too_slowly(capsys, caplog):
+    argv = ["simulate", "--controller", "lqr", "--reference", "hover", "--duration", "0.2", "--json"]
+    with caplog.at_level("WARNING", logger="quadx.cli._simulate"):
+        assert main([*argv, "--dt", "0.05"]) == 0
+    assert any("dlqr" in r.getMessage() for r in caplog.records)
+    caplog.clear()
+    with caplog.at_level("WARNING", logger="quadx.cli._simulate"):
+        assert main([*argv, "--dt", "0.01"]) == 0
+    assert not caplog.records
+    capsys.readouterr()

@@ -12,6 +12,7 @@ x0)`` with ``x0`` the default initial state (12,).
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from collections.abc import Callable
 
@@ -32,6 +33,8 @@ from quadx.sim import (
     step_reference,
 )
 
+log = logging.getLogger(__name__)
+
 __all__ = ["CONTROLLERS", "REFERENCES", "add_parser", "run", "simulate"]
 
 ControllerFactory = Callable[[QuadParams, Reference, argparse.Namespace], Controller]
@@ -42,12 +45,25 @@ def _open_loop(params: QuadParams, reference: Reference, args: argparse.Namespac
     return OpenLoop(params)
 
 
+#: A continuous LQR sampled every dt with its fastest closed-loop pole above this many
+#: radians per sample is warned about (its zero-order-hold loop is far from the design).
+FAST_POLE_PER_SAMPLE: float = 0.5
+
+
 def _lqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
     from quadx.linearize import LQRController, design_lqr
 
-    return LQRController(
-        design_lqr(params), reference=reference, max_position_error_m=getattr(args, "max_position_error", None)
-    )
+    design = design_lqr(params)
+    fastest = float(np.abs(design.poles).max())
+    if fastest * args.dt > FAST_POLE_PER_SAMPLE:
+        log.warning(
+            "the continuous LQR's fastest closed-loop pole is %.1f rad/s, %.1f rad per sample at dt = %g s: "
+            "sampled this slowly it saturates the rotors; use --controller dlqr (designed at dt) or a smaller --dt",
+            fastest,
+            fastest * args.dt,
+            args.dt,
+        )
+    return LQRController(design, reference=reference, max_position_error_m=getattr(args, "max_position_error", None))
 
 
 def _dlqr(params: QuadParams, reference: Reference, args: argparse.Namespace) -> Controller:
