@@ -116,13 +116,7 @@ def _xdot_from_wrench(x, wrench, p):
     acc = translational_acceleration(R, wrench[0], pm["m"], pm["g"])
     dangles = euler_rates_from_body_rates(phi, theta) @ omega_body
     domega = angular_acceleration(omega_body, wrench[1:4], pm["I_x"], pm["I_y"], pm["I_z"])
-    return ca.vertcat(vel, acc, dangles, domega), R
-
-
-def _wrench(u, p, spin):
-    """[F_T, M_x, M_y, M_z] from rotor speeds through the mixer (EQ 4.2.6)."""
-    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
-    return mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin) @ (u**2)
+    return ca.vertcat(vel, acc, dangles, domega)
 
 
 def fold_params(fun: ca.Function, p_value, *, name: str | None = None) -> ca.Function:
@@ -148,16 +142,14 @@ def fold_params(fun: ca.Function, p_value, *, name: str | None = None) -> ca.Fun
 def _build_symbolic(spin: tuple[int, ...]) -> tuple[ca.Function, ...]:
     x, u, p = symbols()
     w = ca.vertcat(*[ca.SX.sym(n) for n in WRENCH_NAMES])
-    xdot_w, _ = _xdot_from_wrench(x, w, p)
-    f_wrench = ca.Function("f_wrench", [x, w, p], [xdot_w], ["x", "wrench", "p"], ["xdot"])
-    wrench = _wrench(u, p, spin)
-    xdot, R = _xdot_from_wrench(x, wrench, p)
-    f = ca.Function("f", [x, u, p], [xdot], ["x", "u", "p"], ["xdot"])
-    v_body = R.T @ x[3:6]
+    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
+    M = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin)  # EQ 4.2.6
+    f_wrench = ca.Function("f_wrench", [x, w, p], [_xdot_from_wrench(x, w, p)], ["x", "wrench", "p"], ["xdot"])
+    wrench = M @ (u**2)
+    f = ca.Function("f", [x, u, p], [f_wrench(x, wrench, p)], ["x", "u", "p"], ["xdot"])
+    v_body = rotation_zyx(x[6], x[7], x[8]).T @ x[3:6]
     outputs = ca.Function("outputs", [x, u, p], [v_body, wrench], ["x", "u", "p"], ["v_body", "wrench"])
     mixer = ca.Function("mixer", [u, p], [wrench], ["omega", "p"], ["wrench"])
-    pm = {name: p[i] for name, i in PARAM_INDEX.items()}
-    M = mixer_matrix(pm["l_x"], pm["l_y"], pm["c_T"], pm["c_RD"], spin)
     omega_sq = ca.solve(M, w)
     allocation = ca.Function(
         "allocation", [w, p], [ca.sqrt(ca.fmax(omega_sq, 0)), omega_sq], ["wrench", "p"], ["omega", "omega_sq"]
