@@ -13,7 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.names import NU
+from quadx.names import NU, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import Controller
 
@@ -75,3 +75,17 @@ def _default_fallback(params: QuadParams, reference) -> Controller | None:
     from quadx.linearize import LQRController, design_lqr
 
     return LQRController(design_lqr(params), reference=reference)
+
+
+def ensure_reference(controller, x: np.ndarray) -> Callable[[float], np.ndarray]:
+    """``controller.reference``; without one, hover where the vehicle is now (``x``, SI units).
+
+    The default is set on the first call and the controller's LQR fallback is bound to it; a
+    controller built with a reference was bound by :func:`quadx.mpc._nmpc.mpc_setup` already.
+    """
+    if controller.reference is None:
+        from quadx.mpc._references import hover_reference
+
+        controller.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
+        controller._fallback.bind(controller.reference)
+    return controller.reference

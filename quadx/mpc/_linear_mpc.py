@@ -41,8 +41,9 @@ import scipy.sparse as sp
 
 from quadx.errors import ParameterError
 from quadx.model import check_state
+from quadx.mpc._fallback import ensure_reference
 from quadx.mpc._nmpc import NMPCPrediction, mpc_setup
-from quadx.mpc._references import check_reference, hover_reference, sample_reference
+from quadx.mpc._references import check_reference, sample_reference
 from quadx.mpc._settings import DEFAULT_Q, DEFAULT_R, weight_matrix
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
@@ -418,9 +419,7 @@ class LinearMPC:
         t_call = time.perf_counter()
         t = float(t)
         x = check_state(x, name="x")
-        if self.reference is None:
-            self.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
-        self._fallback.bind(self.reference)
+        ensure_reference(self, x)
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
         if self.settings.check_reference:

@@ -28,9 +28,9 @@ import numpy as np
 
 from quadx.errors import ParameterError
 from quadx.model import check_state
-from quadx.mpc._fallback import PlanFallback
+from quadx.mpc._fallback import PlanFallback, ensure_reference
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
-from quadx.mpc._references import check_reference, hover_reference, sample_reference
+from quadx.mpc._references import check_reference, sample_reference
 from quadx.mpc._settings import NMPCSettings, weight_matrix
 from quadx.names import NX, STATE_INDEX
 from quadx.params import QuadParams
@@ -258,9 +258,7 @@ class NMPC:
         t_call = time.perf_counter()
         t = float(t)
         x = check_state(x, name="x")
-        if self.reference is None:
-            self.reference = hover_reference(x[0:3], x[_IPSI])
-            self._fallback.bind(self.reference)
+        ensure_reference(self, x)
         times = t + self._offsets
         X_ref = sample_reference(self.reference, times)
         # Yaw is an angle: move the reference by whole turns to within half a turn of the state.

@@ -49,12 +49,13 @@ import numpy as np
 
 from quadx.errors import CompileError, ParameterError
 from quadx.model import check_state
+from quadx.mpc._fallback import ensure_reference
 from quadx.mpc._hpipm import HpipmOCP, hpipm_available
 from quadx.mpc._nmpc import NMPCPrediction, mpc_setup
 from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
-from quadx.mpc._references import check_reference, hover_reference, sample_reference
+from quadx.mpc._references import check_reference, sample_reference
 from quadx.mpc._settings import NMPCSettings
-from quadx.names import NU, NX, STATE_INDEX
+from quadx.names import NU, NX
 from quadx.params import QuadParams
 from quadx.sim import Controller, StepRecord
 
@@ -528,9 +529,7 @@ class RTI:
         t_call = time.perf_counter()
         t = float(t)
         x = check_state(x, name="x")
-        if self.reference is None:
-            self.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
-        self._fallback.bind(self.reference)
+        ensure_reference(self, x)
         if not self._warm:
             self._cold_guess(x)
             self._prepared = None
@@ -593,8 +592,7 @@ class RTI:
             A QP failed or ``max_iter`` iterations did not converge.
         """
         x = check_state(x, name="x")
-        if self.reference is None:
-            self.reference = hover_reference(x[0:3], x[STATE_INDEX["psi"]])
+        ensure_reference(self, x)
         b = self._buf
         if not self._warm:
             self._cold_guess(x)
