@@ -27,6 +27,7 @@ _MODULES: tuple[str, ...] = (
     "quadx.bench._campaign",
     "quadx.bench._codegen",
     "quadx.bench._mcu",
+    "quadx.bench._mcu_peers",
 )
 
 

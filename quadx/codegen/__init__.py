@@ -40,6 +40,8 @@ from quadx.codegen._lqr_c import lqr_function
 from quadx.codegen._mcu import DEFAULT_PRECISION, MCU_IMAGES, MCU_PARTS, TARGETS
 from quadx.codegen._mcu_build import McuBuild, McuImage, build_mcu, missing_tools
 from quadx.codegen._nmpc_c import NMPCStep, build_nmpc_step
+from quadx.codegen._peers import PEER_IMAGES, SATURATED_X0, PeerBuild, build_peers, missing_peer_tools, write_peers
+from quadx.codegen._peers_run import verify_peers
 from quadx.codegen._qemu import QEMU_COMMAND, McuRun, run_image, verify_mcu
 from quadx.codegen._real import PRECISIONS
 from quadx.codegen._rti_c import RTIStep, build_rti_step, hpipm_link_folder, patch_hpipm_source
@@ -55,9 +57,11 @@ __all__ = [
     "MCU_IMAGES",
     "MCU_PARTS",
     "PARTS",
+    "PEER_IMAGES",
     "PRECISIONS",
     "QEMU_COMMAND",
     "REAL_TYPE",
+    "SATURATED_X0",
     "TARGETS",
     "BuildResult",
     "CodegenStep",
@@ -68,11 +72,13 @@ __all__ = [
     "McuImage",
     "McuRun",
     "NMPCStep",
+    "PeerBuild",
     "RTIStep",
     "Verification",
     "build",
     "build_mcu",
     "build_nmpc_step",
+    "build_peers",
     "build_rti_step",
     "c_literal",
     "cache_dir",
@@ -86,6 +92,7 @@ __all__ = [
     "linear_mpc_functions",
     "linear_mpc_settings",
     "lqr_function",
+    "missing_peer_tools",
     "missing_tools",
     "model_functions",
     "patch_hpipm_source",
@@ -94,4 +101,6 @@ __all__ = [
     "step_c",
     "verify",
     "verify_mcu",
+    "verify_peers",
+    "write_peers",
 ]

@@ -87,7 +87,7 @@ def linear_mpc_controller(params: QuadParams, settings: LinearMPCSettings | None
     return LinearMPC(params, reference, settings=settings, fallback=None)
 
 
-def write_osqp(mpc: LinearMPC, folder: Path) -> list[Path]:
+def write_osqp(mpc: LinearMPC, folder: Path, *, parameters: str = "matrices", use_float: bool = False) -> list[Path]:
     """Let OSQP generate its embedded solver of ``mpc``'s QP into ``folder``; the files written.
 
     Parameters
@@ -96,12 +96,19 @@ def write_osqp(mpc: LinearMPC, folder: Path) -> list[Path]:
         Reset first, so the workspace holds the freshly set-up solver (cold, initial rho).
     folder : pathlib.Path
         Target folder (replaced).
+    parameters : {"matrices", "vectors"}
+        OSQP's embedded mode: ``"vectors"`` (mode 1: no refactorisation, so rho stays fixed)
+        or ``"matrices"`` (mode 2: rho adapted, matrices updatable).
+    use_float : bool
+        Single precision (OSQP's ``OSQPFloat`` is ``float``).
     """
     folder = Path(folder)
     if folder.exists():
         shutil.rmtree(folder)
     mpc.reset()
-    mpc.solver.codegen(str(folder), parameters="matrices", prefix=OSQP_PREFIX, force_rewrite=True, compile=False)
+    mpc.solver.codegen(
+        str(folder), parameters=parameters, prefix=OSQP_PREFIX, force_rewrite=True, compile=False, use_float=use_float
+    )
     for name in _NOT_NEEDED:
         (folder / name).unlink(missing_ok=True)
     return sorted(p for p in folder.rglob("*") if p.is_file())

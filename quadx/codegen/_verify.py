@@ -243,13 +243,14 @@ def _check_replay(fun: ca.Function, library, calls, outs) -> float:
     return worst
 
 
-def _python_loop(exp: Export, ctrl, steps: int):
-    """The Python closed loop of task B with ``ctrl`` (its reference set to the figure-eight meanwhile)."""
+def _python_loop(exp: Export, ctrl, steps: int, x0=None):
+    """The Python closed loop of task B with ``ctrl`` (its reference set to the figure-eight meanwhile), from ``x0``."""
     ref = TASK_B.reference()
     saved = ctrl.reference
     ctrl.reference = ref
+    x0 = TASK_B.x0() if x0 is None else x0
     try:
-        return run_closed_loop(exp.params, ctrl, TASK_B.x0(), steps * exp.dt, exp.dt, reference=ref)
+        return run_closed_loop(exp.params, ctrl, x0, steps * exp.dt, exp.dt, reference=ref)
     finally:
         ctrl.reference = saved
 

@@ -2,7 +2,7 @@
  *
  * The flight of the host example (quadx_demo lqr): plant = the generated RK4 step, controller =
  * the LQR law (or the linear MPC in its image), reference = benchmark task B's figure-eight
- * (sampled at t_k + j dt over the MPC's horizon), start at rest at (0, 0, 1) m,
+ * (sampled at t_k + j dt over the MPC's horizon), start at rest at (0, 0, 1) m (or QUADX_MCU_X0),
  * QUADX_MCU_STEPS steps of QUADX_DT. Prints the host example's CSV through semihosting (header,
  * one row per sample t_k = k dt: t, the 12 states, the 4 rotor speeds held over [t_k, t_k + dt]
  * (nan on the last row), the reference position), then comment lines starting with '#': the
@@ -102,7 +102,14 @@ int main(void) {
     t1 = cyc_ticks();
     calibration = t1 - t0;
     printf("t,x,y,z,dx,dy,dz,phi,theta,psi,p,q,r,omega_1,omega_2,omega_3,omega_4,x_ref,y_ref,z_ref\n");
+#ifdef QUADX_MCU_X0 /* another start: the 12 initial states, comma-separated */
+    {
+        const quadx_real x_start[QUADX_NX] = {QUADX_MCU_X0};
+        for (i = 0; i < QUADX_NX; ++i) x[i] = x_start[i];
+    }
+#else
     x[2] = 1;
+#endif
     sp = stack_pointer();
     for (k = 0; k < QUADX_MCU_STEPS; ++k) {
         quadx_real t = (quadx_real)k * QUADX_DT;
