@@ -287,7 +287,8 @@ def build_peers(
     """Build the peers' images of ``exp`` with ``mcu/peers.mk``.
 
     The export's ``mcu/`` must hold :func:`write_peers`' files; the images are rebuilt every
-    time (their objects too).
+    time from a fresh ``mcu/build/`` (the export's own images, built by
+    :func:`quadx.codegen.build_mcu`, stay).
 
     Parameters
     ----------
@@ -317,11 +318,9 @@ def build_peers(
     folder = exp.out_dir / "mcu"
     if not (folder / "peers.mk").is_file():
         raise CompileError(f"no {folder / 'peers.mk'}: write the peers first (write_peers)")
-    for stale in [folder / "build", *folder.glob("quadx_*.elf")]:
-        if stale.is_dir():
-            shutil.rmtree(stale)
-        elif stale.exists():
-            stale.unlink()
+    shutil.rmtree(folder / "build", ignore_errors=True)  # the export's own images stay (their objects go)
+    for name in PEER_IMAGES:
+        (folder / f"quadx_{name}.elf").unlink(missing_ok=True)
     t0 = time.perf_counter()
     proc = subprocess.run(
         ["make", "-C", str(folder), "-f", "peers.mk", f"-j{max(1, jobs)}", *(f"quadx_{n}.elf" for n in names)],
