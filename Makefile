@@ -5,10 +5,13 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test lint bench docs clean
 
+# TinyMPC (the MCU peer of tests/test_mcu_peers.py) comes without its dependencies: its wheel
+# requires scipy < 1.12 on Python < 3.13, which the project's scipy excludes; it runs on it.
 $(BIN)/quadx: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
 	$(BIN)/pip install --quiet -e '.[test]'
+	$(BIN)/pip install --quiet --no-deps tinympc==0.0.8
 	touch $@
 
 demo: $(BIN)/quadx
