@@ -219,7 +219,9 @@ def _write_osqp(exp: Export, folder: Path) -> list[Path]:
 
 
 def write_peers(exp: Export, problem: MPCProblem) -> list[Path]:
-    """Write the peers' sources and ``mcu/peers.mk`` beside ``exp``'s ``mcu/``; the files written.
+    """Write the peers' sources and ``mcu/peers.mk`` into ``exp``.
+
+    Into the export's ``mcu/`` folder; returns the files written.
 
     Parameters
     ----------
