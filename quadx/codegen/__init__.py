@@ -40,7 +40,7 @@ from quadx.codegen._lqr_c import lqr_function
 from quadx.codegen._mcu import DEFAULT_PRECISION, MCU_IMAGES, MCU_PARTS, TARGETS
 from quadx.codegen._mcu_build import McuBuild, McuImage, build_mcu, missing_tools
 from quadx.codegen._nmpc_c import NMPCStep, build_nmpc_step
-from quadx.codegen._peers import PEER_IMAGES, SATURATED_X0, PeerBuild, build_peers, missing_peer_tools, write_peers
+from quadx.codegen._peers import PEER_IMAGES, SATURATED_X0, build_peers, missing_peer_tools, write_peers
 from quadx.codegen._peers_run import verify_peers
 from quadx.codegen._qemu import QEMU_COMMAND, McuRun, run_image, verify_mcu
 from quadx.codegen._real import PRECISIONS
@@ -72,7 +72,6 @@ __all__ = [
     "McuImage",
     "McuRun",
     "NMPCStep",
-    "PeerBuild",
     "RTIStep",
     "Verification",
     "build",

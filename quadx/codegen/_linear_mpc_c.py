@@ -38,6 +38,7 @@ __all__ = [
     "linear_mpc_controller",
     "linear_mpc_functions",
     "linear_mpc_settings",
+    "osqp_step_values",
     "write_osqp",
 ]
 
@@ -158,6 +159,28 @@ def linear_mpc_functions(mpc: LinearMPC) -> list[ca.Function]:
     return [vectors, read]
 
 
+def osqp_step_values(mpc: LinearMPC) -> dict[str, str]:
+    """The placeholders of a C step on OSQP's generated solver of ``mpc``.
+
+    The workspace's prefix and solver, the vector and read-out Functions
+    (:func:`linear_mpc_functions`), the QP's sizes.
+
+    Parameters
+    ----------
+    mpc : LinearMPC
+        The controller whose QP OSQP generated (:func:`write_osqp`).
+    """
+    qp = mpc.qp
+    return {
+        "PREFIX": OSQP_PREFIX,
+        "SOLVER": f"{OSQP_PREFIX}solver",
+        "VEC": "quadx_cg_linear_mpc_vectors",
+        "INP": "quadx_cg_linear_mpc_input",
+        "N_VARIABLES": str(qp.n),
+        "N_CONSTRAINTS": str(qp.m),
+    }
+
+
 def linear_mpc_c(mpc: LinearMPC) -> tuple[str, str]:
     """(header part, source part) of ``quadx_linear_mpc_step`` and ``quadx_linear_mpc_reset``,
     from ``templates/linear_mpc.h/.c``.
@@ -167,15 +190,5 @@ def linear_mpc_c(mpc: LinearMPC) -> tuple[str, str]:
     mpc : LinearMPC
         The controller whose QP OSQP generated (:func:`write_osqp`).
     """
-    qp = mpc.qp
-    values = {
-        "N": str(mpc.settings.N),
-        "PREFIX": OSQP_PREFIX,
-        "SOLVER": f"{OSQP_PREFIX}solver",
-        "VEC": "quadx_cg_linear_mpc_vectors",
-        "INP": "quadx_cg_linear_mpc_input",
-        "N_VARIABLES": str(qp.n),
-        "N_CONSTRAINTS": str(qp.m),
-        "RHO": c_literal(mpc.settings.rho),
-    }
+    values = {"N": str(mpc.settings.N), **osqp_step_values(mpc), "RHO": c_literal(mpc.settings.rho)}
     return fill_template(read_template("linear_mpc.h"), values), fill_template(read_template("linear_mpc.c"), values)

@@ -35,6 +35,7 @@ __all__ = [
     "McuBuild",
     "McuImage",
     "build_mcu",
+    "measure_image",
     "missing_tools",
     "worst_case_stack",
 ]
@@ -221,6 +222,40 @@ def worst_case_stack(build_dir: Path, entry: str) -> tuple[int, list[str]]:
     return depth(entry, ()), sorted(unknown)
 
 
+def measure_image(folder: Path, name: str, timed: str, objects: set[str], graph: Path | None = None) -> McuImage:
+    """The memory and stack of the built image ``folder/quadx_<name>.elf``.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The ``mcu/`` folder (the image's map and call graph in ``build/``).
+    name : str
+        The image's part.
+    timed : str
+        The C function each closed-loop step times (the stack's entry).
+    objects : set of str
+        Object file names whose kept sections are the export's own share.
+    graph : pathlib.Path, optional
+        Folder of the call graph's ``.ci`` files; default ``folder/build``.
+    """
+    elf = folder / f"quadx_{name}.elf"
+    sections = _sections(elf)
+    stack, unknown = worst_case_stack(folder / "build" if graph is None else graph, timed)
+    own_flash, own_ram = _export_sizes(folder / "build" / f"quadx_{name}.map", objects)
+    return McuImage(
+        name=name,
+        elf=elf,
+        timed=timed,
+        sections=sections,
+        flash_bytes=sum(sections.get(s, 0) for s in _FLASH_SECTIONS) + sections.get(".data", 0),
+        static_ram_bytes=sections.get(".data", 0) + sections.get(".bss", 0),
+        stack_static_bytes=stack,
+        unknown_callees=unknown,
+        export_flash_bytes=own_flash,
+        export_ram_bytes=own_ram,
+    )
+
+
 def build_mcu(exp: Export, *, jobs: int = 2, timeout_s: float = 600.0) -> McuBuild:
     """Build the images of ``exp`` with its ``mcu/Makefile``.
 
@@ -269,20 +304,5 @@ def build_mcu(exp: Export, *, jobs: int = 2, timeout_s: float = 600.0) -> McuBui
         raise CompileError(f"make -C {folder} failed:\n{res.log[-4000:]}")
     objects = {"quadx.o"} | {f"{src.stem}.o" for src in [*exp.sources.values(), *exp.qp_files] if src.suffix == ".c"}
     for name in names:
-        elf = folder / f"quadx_{name}.elf"
-        sections = _sections(elf)
-        stack, unknown = worst_case_stack(folder / "build", MCU_IMAGES[name])
-        own_flash, own_ram = _export_sizes(folder / "build" / f"quadx_{name}.map", objects)
-        res.images[name] = McuImage(
-            name=name,
-            elf=elf,
-            timed=MCU_IMAGES[name],
-            sections=sections,
-            flash_bytes=sum(sections.get(s, 0) for s in _FLASH_SECTIONS) + sections.get(".data", 0),
-            static_ram_bytes=sections.get(".data", 0) + sections.get(".bss", 0),
-            stack_static_bytes=stack,
-            unknown_callees=unknown,
-            export_flash_bytes=own_flash,
-            export_ram_bytes=own_ram,
-        )
+        res.images[name] = measure_image(folder, name, MCU_IMAGES[name], objects)
     return res

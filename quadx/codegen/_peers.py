@@ -36,7 +36,7 @@ import re
 import shutil
 import subprocess
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,16 +47,10 @@ from quadx.codegen._linear_mpc_c import (
     linear_mpc_controller,
     linear_mpc_functions,
     linear_mpc_settings,
+    osqp_step_values,
     write_osqp,
 )
-from quadx.codegen._mcu_build import (
-    _FLASH_SECTIONS,
-    McuImage,
-    _export_sizes,
-    _sections,
-    missing_tools,
-    worst_case_stack,
-)
+from quadx.codegen._mcu_build import McuBuild, measure_image, missing_tools
 from quadx.codegen._real import real_literal
 from quadx.codegen._templates import fill_template, read_template
 from quadx.errors import CompileError, ParameterError
@@ -66,7 +60,6 @@ __all__ = [
     "PEER_IMAGES",
     "SATURATED_X0",
     "TINYMPC_RHO",
-    "PeerBuild",
     "build_peers",
     "missing_peer_tools",
     "tinympc_problem",
@@ -203,15 +196,7 @@ def _write_osqp(exp: Export, folder: Path) -> list[Path]:
     mpc = linear_mpc_controller(exp.params, settings)
     files = write_osqp(mpc, folder, parameters="vectors", use_float=True)
     _generate_casadi(folder, "quadx_linear_mpc_gen", linear_mpc_functions(mpc), files, "single")
-    qp = mpc.qp
-    values = {
-        "PREFIX": OSQP_PREFIX,
-        "SOLVER": f"{OSQP_PREFIX}solver",
-        "VEC": "quadx_cg_linear_mpc_vectors",
-        "INP": "quadx_cg_linear_mpc_input",
-        "N_VARIABLES": str(qp.n),
-        "N_CONSTRAINTS": str(qp.m),
-    }
+    values = osqp_step_values(mpc)
     step = folder / "peer_osqp.c"
     step.write_text(fill_template(read_template("mcu/peer_osqp.c"), values))
     files.append(step)
@@ -254,38 +239,16 @@ def write_peers(exp: Export, problem: MPCProblem) -> list[Path]:
     return files
 
 
-@dataclass
-class PeerBuild:
-    """What :func:`build_peers` produced.
-
-    Attributes
-    ----------
-    images : dict
-        Image name (:data:`PEER_IMAGES`) -> :class:`quadx.codegen.McuImage`; its
-        ``export_flash_bytes`` and ``export_ram_bytes`` are the solver's own objects (the peer's
-        generated code and step; for the saturated image, the export's as in
-        :func:`quadx.codegen.build_mcu`).
-    log : str
-        ``make``'s output.
-    compile_s : float
-        Wall time of the build, s.
-    """
-
-    images: dict[str, McuImage] = field(default_factory=dict)
-    log: str = ""
-    compile_s: float = 0.0
-
-
 def _own_objects(exp: Export, name: str, folder: Path) -> set[str]:
-    """The object files of image ``name`` that are its solver's (not main.c, newlib, the plant)."""
+    """The object files of image ``name`` that are its solver's (a peer's) or the export's."""
     if name == "linear_mpc_saturated":
-        return {"quadx.o"} | {f"{p.stem}.o" for p in exp.qp_files if p.suffix == ".c"}
+        return {"quadx.o"} | {f"{p.stem}.o" for p in [*exp.sources.values(), *exp.qp_files] if p.suffix == ".c"}
     return {p.name for p in (folder / "build" / name).glob("*.o")}
 
 
 def build_peers(
     exp: Export, names: tuple[str, ...] | None = None, *, jobs: int = 2, timeout_s: float = 900.0
-) -> PeerBuild:
+) -> McuBuild:
     """Build the peers' images of ``exp`` with ``mcu/peers.mk``.
 
     The export's ``mcu/`` must hold :func:`write_peers`' files; the images are rebuilt every
@@ -302,6 +265,13 @@ def build_peers(
         ``make -j``.
     timeout_s : float
         Longest build, s.
+
+    Returns
+    -------
+    McuBuild
+        Image name -> :class:`quadx.codegen.McuImage`; a peer's ``export_flash_bytes`` and
+        ``export_ram_bytes`` are its solver's own objects (its generated code and step), the
+        saturated image's the export's (as :func:`quadx.codegen.build_mcu` counts them).
 
     Raises
     ------
@@ -331,25 +301,11 @@ def build_peers(
         check=False,
         timeout=timeout_s,
     )
-    res = PeerBuild(log=proc.stdout + proc.stderr, compile_s=time.perf_counter() - t0)
+    res = McuBuild(log=proc.stdout + proc.stderr, compile_s=time.perf_counter() - t0)
     if proc.returncode != 0:
         raise CompileError(f"make -C {folder} -f peers.mk failed:\n{res.log[-4000:]}")
     for name in names:
-        elf = folder / f"quadx_{name}.elf"
-        sections = _sections(elf)
         graph = folder / "build" / (name if name in PEERS else "")  # a peer's step calls only its own code
-        stack, unknown = worst_case_stack(graph, PEER_IMAGES[name])
-        own_flash, own_ram = _export_sizes(folder / "build" / f"quadx_{name}.map", _own_objects(exp, name, folder))
-        res.images[name] = McuImage(
-            name=name,
-            elf=elf,
-            timed=PEER_IMAGES[name],
-            sections=sections,
-            flash_bytes=sum(sections.get(s, 0) for s in _FLASH_SECTIONS) + sections.get(".data", 0),
-            static_ram_bytes=sections.get(".data", 0) + sections.get(".bss", 0),
-            stack_static_bytes=stack,
-            unknown_callees=unknown,
-            export_flash_bytes=own_flash,
-            export_ram_bytes=own_ram,
-        )
+        own = _own_objects(exp, name, folder)
+        res.images[name] = measure_image(folder, name, PEER_IMAGES[name], own, graph)
     return res

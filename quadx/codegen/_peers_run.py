@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 
 from quadx.codegen._export import Export
-from quadx.codegen._mcu_build import FLASH_BYTES, RAM_BYTES
-from quadx.codegen._peers import SATURATED_X0, PeerBuild, tinympc_problem
+from quadx.codegen._mcu_build import FLASH_BYTES, RAM_BYTES, McuBuild
+from quadx.codegen._peers import SATURATED_X0, tinympc_problem
 from quadx.codegen._qemu import CALIBRATION_TICKS, CLOCK_HZ, McuRun, _rmse, run_image
 from quadx.codegen._verify import _python_loop
 from quadx.mpc import sample_reference
@@ -70,14 +70,14 @@ def first_move_errors(run: McuRun, problem: MPCProblem) -> np.ndarray:
     return out
 
 
-def verify_peers(exp: Export, built: PeerBuild, problem: MPCProblem, *, timeout_s: float = 300.0) -> dict[str, Any]:
+def verify_peers(exp: Export, built: McuBuild, problem: MPCProblem, *, timeout_s: float = 300.0) -> dict[str, Any]:
     """Run every image of ``built`` in QEMU; its figures.
 
     Parameters
     ----------
     exp : Export
         The ``stm32f405`` export the peers were built beside.
-    built : PeerBuild
+    built : McuBuild
         :func:`quadx.codegen.build_peers`' images.
     problem : MPCProblem
         The linear MPC's problem (the export's).
