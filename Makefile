@@ -5,8 +5,9 @@ BIN := $(VENV)/bin
 
 .PHONY: demo test lint bench docs clean
 
-# TinyMPC (the MCU peer of tests/test_mcu_peers.py) comes without its dependencies: its wheel
-# requires scipy < 1.12 on Python < 3.13, which the project's scipy excludes; it runs on it.
+# TinyMPC (the MCU peer of tests/test_mcu_peers.py) comes without its dependencies: it requires
+# scipy < 1.12 on Python < 3.13, which the project's scipy excludes, and runs on the latter. PyPI
+# has its source only: pip builds it with g++ and cmake (about 2 minutes).
 $(BIN)/quadx: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --quiet --upgrade pip
