@@ -204,10 +204,3 @@ def test_cli_plant_and_controller_models(capsys):
 def test_cli_refuses_a_full_controller_on_a_seed_plant(capsys):
     assert main(["simulate", "--controller-model", "full", "--duration", "1"]) == 2
     assert "--plant-model full" in capsys.readouterr().err
-
-
-def test_cli_refuses_a_full_model_mpc(capsys):
-    """The MPCs predict with the seed model only: --controller-model full says so instead of failing inside."""
-    argv = ["simulate", "--controller", "linear-mpc", "--reference", "figure8", "--duration", "1", "--dt", "0.05"]
-    assert main([*argv, "--plant-model", "full", "--controller-model", "full"]) == 2
-    assert "predicts with the seed model only" in capsys.readouterr().err

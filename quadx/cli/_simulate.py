@@ -15,9 +15,10 @@ x0)`` with ``x0`` the default initial state (12,).
 controller's design model carry the vehicle's physical terms (:meth:`QuadParams.full`, e.g. the
 Crazyflie's 72 ms motors and rotor drag) or not (:meth:`QuadParams.seed`); both default to
 ``seed``. A plant with motor states starts its rotor speeds at the hover speed when ``--x0`` gives
-12 values; a seed-model controller on it sees the first 12 states, a motor-aware LQR also the
-actual rotor speeds (taken from the plant state). A controller with motor states on a plant
-without them is refused.
+12 values; a seed-model controller on it sees the first 12 states, a controller designed on the
+full model (the motor-aware LQR, or an MPC predicting with the 16-state model) also the actual
+rotor speeds, taken from the plant state (a vehicle would measure or estimate them). A
+controller with motor states on a plant without them is refused.
 """
 
 from __future__ import annotations
@@ -243,10 +244,6 @@ def _run_sysid(params: QuadParams, args: argparse.Namespace) -> int:
     return 0
 
 
-#: Controllers that can be designed on the full model (``--controller-model full``).
-FULL_MODEL_CONTROLLERS: tuple[str, ...] = ("open-loop", "lqr", "dlqr")
-
-
 def simulate(params: QuadParams, args: argparse.Namespace):
     """Build the reference and controller named in ``args`` and fly them; the ClosedLoopResult.
 
@@ -262,11 +259,6 @@ def simulate(params: QuadParams, args: argparse.Namespace):
         )
     if args.controller not in CONTROLLERS:
         raise ParameterError(f"unknown controller {args.controller!r}; available: {sorted(CONTROLLERS)}")
-    if getattr(args, "controller_model", "seed") == "full" and args.controller not in FULL_MODEL_CONTROLLERS:
-        raise ParameterError(
-            f"--controller-model full is available for {', '.join(FULL_MODEL_CONTROLLERS)}; "
-            f"{args.controller} predicts with the seed model only (use --controller-model seed)"
-        )
     if args.reference not in REFERENCES:
         raise ParameterError(f"unknown reference {args.reference!r}; available: {sorted(REFERENCES)}")
     reference, x0 = REFERENCES[args.reference](args)

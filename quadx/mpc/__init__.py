@@ -12,9 +12,14 @@ plan as an :class:`MPCPrediction` (``NMPCPrediction`` is the same class, its for
 
 The references are :mod:`quadx.reference`'s, re-exported here.
 
-What it ignores: the plant is assumed to be the model (no state estimation, no disturbance
-model, no integral action); rotor limits are the only input constraints; the tilt limit is
-enforced as a box on roll and pitch (see :class:`MPCSettings`).
+The prediction model is the model of the parameters each MPC is given: the seed's, or with
+``params.full()`` its physical terms (rotor drag, and with ``tau_m > 0`` the four actual rotor
+speeds as states: 16 states, ``u`` the commanded speed, the MPC called with the 16-state x).
+
+What it ignores: the plant is assumed to be the model (no state estimation: the actual rotor
+speeds of a 16-state model are taken as measured; no disturbance model, no integral action);
+rotor limits are the only input constraints; the tilt limit is enforced as a box on roll and
+pitch (see :class:`MPCSettings`).
 """
 
 from quadx.mpc._linear_mpc import LinearMPC, LinearMPCQP, LinearMPCSettings, build_linear_mpc_qp, linear_mpc_problem

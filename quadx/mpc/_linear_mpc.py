@@ -6,8 +6,18 @@ scaled as ``v = (omega - omega_h) / input_scale`` and absolute states (position 
 enter the hover dynamics, so the hover offset vanishes), the model is
 ``x_{k+1} = A_d x_k + B_d input_scale v_k``.
 
+With motor states (``params.has_motor_states``, e.g. the Crazyflie's ``params.full()``) the
+linearisation is the 16-state one (the motor-aware LQR's) and the rotor drag enters it as a
+velocity damping. The QP's four rotor-speed states are then the deviations ``Omega - omega_h``
+(the lag ``dOmega/dt = (u - Omega) / tau_m`` has a hover offset that does not vanish in absolute
+speeds); the measured state stays absolute, ``A_d`` times the hover point being a constant of the
+first dynamics rows' bounds. The cost stays on the 12 seed states (the rotor speeds are
+unweighted in the stage cost; the default terminal weight is the 16-state DARE matrix). No rows
+bound the rotor-speed states: the zero-order-hold lag ``Omega_{k+1} = a Omega_k + (1 - a) u_k``
+(``0 < a < 1``) keeps them within the rotor limits of their commands.
+
 The QP (OSQP's form ``min 0.5 z' P z + q' z  s.t.  l <= A z <= u``) is affine in the parameter
-vector ``p = [x0 (12), x_ref,0 .. x_ref,N (12 each)]`` (SI units): ``q = M_q p``,
+vector ``p = [x0 (nx), x_ref,0 .. x_ref,N (12 each)]`` (SI units): ``q = M_q p``,
 ``l = l_0 + M_l p``, ``u = u_0 + M_u p``, with P and A constant. The QP is sparse:
 ``z = [x_1 .. x_N, v_0 .. v_{N-1}]`` (x_0 is the measured state, not a variable); the dynamics
 are equality rows, the first one ``B v_0 - x_1 = -A_d x0`` carrying the state; rotor limits and
@@ -166,7 +176,8 @@ class LinearMPCQP:
     input_index : numpy.ndarray
         Indices into z of v_0 .. v_{N-1}, shape (N, 4).
     A_d, B_d : numpy.ndarray
-        The discrete model (12 x 12, and 12 x 4 per rad/s).
+        The discrete model (nx x nx, and nx x 4 per rad/s; nx = 12, or 16 with motor states,
+        whose rotor-speed states are the deviations from omega_h).
     Q_e : numpy.ndarray
         Terminal weight used.
     omega_h, input_scale : float
@@ -188,8 +199,13 @@ class LinearMPCQP:
     input_scale: float
 
     @property
+    def nx(self) -> int:
+        """States of the prediction model: 12, or 16 with motor states."""
+        return int(self.A_d.shape[0])
+
+    @property
     def n(self) -> int:
-        """Number of variables, 16 N: z = [x_1 .. x_N, v_0 .. v_{N-1}]."""
+        """Number of variables, (nx + 4) N: z = [x_1 .. x_N, v_0 .. v_{N-1}]."""
         return int(self.P.shape[0])
 
     @property
@@ -202,8 +218,8 @@ class LinearMPCQP:
 
         Parameters
         ----------
-        x0 : numpy.ndarray, shape (12,)
-            The current state.
+        x0 : numpy.ndarray, shape (nx,)
+            The current state (SI units; with motor states the actual rotor speeds last, rad/s).
         X_ref : numpy.ndarray, shape (N + 1, 12)
             The reference along the horizon.
         """
@@ -219,41 +235,50 @@ def build_linear_mpc_qp(params: QuadParams, settings: LinearMPCSettings, Q_e: np
     Parameters
     ----------
     params : QuadParams
-        The prediction model's vehicle: its hover linearisation and rotor limits.
+        The prediction model's vehicle: its hover linearisation (16 states with motor states)
+        and rotor limits.
     settings : LinearMPCSettings
         Horizon, sample time (also the zero-order-hold step), weights, tilt limit, input scale.
-    Q_e : numpy.ndarray, shape (12, 12)
-        Terminal weight on x_N - x_ref,N (the caller resolves ``settings.Q_e`` None to the DARE matrix).
+    Q_e : numpy.ndarray, shape (nx, nx)
+        Terminal weight on x_N - x_ref,N (the caller resolves ``settings.Q_e`` None to the DARE
+        matrix; with motor states, 16 x 16 on the deviation from hover of the rotor speeds too).
 
     Returns
     -------
     LinearMPCQP
     """
     from quadx.linearize import discretize, linearize
+    from quadx.mpc._step import pad_state_weight
 
     N, s = settings.N, settings.input_scale
     sysd = discretize(linearize(params), settings.dt)
     A_d, B_d = np.asarray(sysd.A, dtype=float), np.asarray(sysd.B, dtype=float)
+    nx = A_d.shape[0]
     Bs = B_d * s
-    Q, Rs = settings.Q, settings.R * s * s
+    Q, Rs = pad_state_weight(settings.Q, nx), settings.R * s * s
+    Q_e = np.asarray(Q_e, dtype=float)
     omega_h = params.omega_h
     inf = osqp.constant("OSQP_INFTY")
     v_lo, v_hi = (params.omega_min - omega_h) / s, (params.omega_max - omega_h) / s
     box = settings.tilt_box_rad
-    n_p = NX * (N + 2)
-    nxs = NX * N  # x_1 .. x_N; x_0 is the measured state, not a variable
+    n_p = nx + NX * (N + 1)
+    nxs = nx * N  # x_1 .. x_N; x_0 is the measured state, not a variable
     Qbar = sp.block_diag([Q] * (N - 1) + [Q_e], format="csr")  # on x_1 .. x_N
-    T = np.zeros((2, NX))
+    T = np.zeros((2, nx))
     T[0, STATE_INDEX["phi"]] = T[1, STATE_INDEX["theta"]] = 1.0
 
     P = sp.block_diag([Qbar, sp.kron(sp.eye(N), Rs)], format="csc")
-    # q = -Qbar [x_ref,1 .. x_ref,N]: the columns of p after x0 and x_ref,0.
-    M_q = sp.vstack([sp.hstack([sp.csr_matrix((nxs, 2 * NX)), -Qbar]), sp.csr_matrix((NU * N, n_p))], format="csr")
+    # q = -Qbar [x_ref,1 .. x_ref,N]: the columns of p after x0 and x_ref,0 (the seed states'
+    # reference; the rotor speeds' deviation from hover has reference 0).
+    Qbar_ref = Qbar if nx == NX else sp.block_diag([Q[:, :NX]] * (N - 1) + [Q_e[:, :NX]], format="csr")
+    M_q = sp.vstack([sp.hstack([sp.csr_matrix((nxs, nx + NX)), -Qbar_ref]), sp.csr_matrix((NU * N, n_p))], format="csr")
     # Dynamics rows k = 0..N-1: A_d x_k + B v_k - x_{k+1} = 0, with A_d x_0 moved to the bounds.
-    Ax = sp.kron(sp.eye(N), -sp.eye(NX)) + sp.kron(sp.eye(N, k=-1), A_d)
+    Ax = sp.kron(sp.eye(N), -sp.eye(nx)) + sp.kron(sp.eye(N, k=-1), A_d)
     Bu = sp.kron(sp.eye(N), Bs)
     rows = [sp.hstack([Ax, Bu]), sp.hstack([sp.csr_matrix((NU * N, nxs)), sp.eye(NU * N)])]
     lo, hi = [np.zeros(nxs), np.full(NU * N, v_lo)], [np.zeros(nxs), np.full(NU * N, v_hi)]
+    if nx > NX:  # x_0's rotor speeds are absolute, the QP's deviations: A_d (x_0 - hover) on the bounds
+        lo[0][:nx] = hi[0][:nx] = A_d @ rotor_offset(params, nx)
     if box is not None:
         rows.append(sp.hstack([sp.kron(sp.eye(N), T), sp.csr_matrix((2 * N, NU * N))]))
         lo.append(np.full(2 * N, -box))
@@ -263,7 +288,7 @@ def build_linear_mpc_qp(params: QuadParams, settings: LinearMPCSettings, Q_e: np
     P.eliminate_zeros()
     A.eliminate_zeros()
     m = A.shape[0]
-    M_l = sp.vstack([sp.hstack([sp.csr_matrix(-A_d), sp.csr_matrix((NX, n_p - NX))]), sp.csr_matrix((m - NX, n_p))])
+    M_l = sp.vstack([sp.hstack([sp.csr_matrix(-A_d), sp.csr_matrix((nx, n_p - nx))]), sp.csr_matrix((m - nx, n_p))])
     M_l = sp.csr_matrix(M_l)
     M_u = M_l
     input_index = nxs + np.arange(NU * N).reshape(N, NU)
@@ -278,10 +303,28 @@ def build_linear_mpc_qp(params: QuadParams, settings: LinearMPCSettings, Q_e: np
         input_index=input_index,
         A_d=A_d,
         B_d=B_d,
-        Q_e=np.asarray(Q_e, dtype=float),
+        Q_e=Q_e,
         omega_h=omega_h,
         input_scale=s,
     )
+
+
+def rotor_offset(params: QuadParams, nx: int) -> np.ndarray:
+    """The hover point of the linear MPC's state, nx: zero but omega_h (rad/s) on rotor speeds.
+
+    The QP's rotor-speed states (motor states) are the deviations Omega - omega_h; the seed
+    states are absolute (position and yaw do not enter the hover dynamics).
+
+    Parameters
+    ----------
+    params : QuadParams
+        The vehicle (its hover speed).
+    nx : int
+        States of the prediction model.
+    """
+    c = np.zeros(nx)
+    c[NX:] = params.omega_h
+    return c
 
 
 def linear_mpc_problem(params: QuadParams, settings: LinearMPCSettings, qp: LinearMPCQP) -> MPCProblem:
@@ -298,10 +341,12 @@ def linear_mpc_problem(params: QuadParams, settings: LinearMPCSettings, qp: Line
     qp : LinearMPCQP
         The built QP (discrete model, terminal weight, input offset and scale).
     """
+    from quadx.mpc._step import pad_state_weight
+
     return MPCProblem(
         A=qp.A_d,
         B=qp.B_d,
-        Q=settings.Q,
+        Q=pad_state_weight(settings.Q, qp.nx),
         R=settings.R,
         Q_e=qp.Q_e,
         N=settings.N,
@@ -379,11 +424,19 @@ class LinearMPC(MPCStep):
         }
         self._q, self._lb, self._ub = np.zeros(self.qp.n), self.qp.l_0.copy(), self.qp.u_0.copy()
         # Views of q written in place each step: q_k = -Q x_ref,k (k = 1..N-1), q_N = -Q_e x_ref,N.
-        N = settings.N
-        self._q_stages = self._q[: NX * (N - 1)].reshape(N - 1, NX)
-        self._q_terminal = self._q[NX * (N - 1) : NX * N]
-        self._minus_Q, self._minus_Q_e, self._minus_A_d = -settings.Q, -self.Q_e, -self.qp.A_d
-        self._x0_rows = np.zeros(NX)
+        N, nx = settings.N, self.qp.nx
+        self._q_stages = self._q[: nx * (N - 1)].reshape(N - 1, nx)
+        self._q_terminal = self._q[nx * (N - 1) : nx * N]
+        # -Q and -Q_e on the seed states' reference (their rows of the weights, all nx columns)
+        self._minus_Q, self._minus_Q_e = -settings.Q, -self.Q_e[:, :NX]
+        if nx > NX:
+            self._minus_Q = np.hstack([self._minus_Q, np.zeros((NX, nx - NX))])
+        self._minus_A_d = -self.qp.A_d
+        self._x0_rows = np.zeros(nx)
+        # With motor states: the hover point of the QP's state and A_d times it (the x0 rows' offset)
+        self._hover = rotor_offset(self.params, nx) if nx > NX else None
+        self._x0_offset = self.qp.l_0[:nx].copy()
+        self._ref_padded = np.zeros((N + 1, nx))
         self._das: DualActiveSetSolver | None = None
         if settings.qp_solver == "das":
             self._das = DualActiveSetSolver(
@@ -404,7 +457,7 @@ class LinearMPC(MPCStep):
             self.solver: osqp.OSQP | DualActiveSetSolver = self._das
             return
         qp = self.qp
-        q, lb, ub = qp.vectors(np.zeros(NX), np.zeros((self.settings.N + 1, NX)))
+        q, lb, ub = qp.vectors(np.zeros(qp.nx), np.zeros((self.settings.N + 1, NX)))
         self.solver = osqp.OSQP()
         self.solver.setup(qp.P, q, qp.A, lb, ub, **self.osqp_settings)
         self._core = OSQPCore(self.solver)  # updates and solves without the wrapper's per-call copies
@@ -414,8 +467,11 @@ class LinearMPC(MPCStep):
         np.matmul(X_ref[1:-1], self._minus_Q, out=self._q_stages)
         np.matmul(self._minus_Q_e, X_ref[-1], out=self._q_terminal)
         np.matmul(self._minus_A_d, x, out=self._x0_rows)
-        self._lb[:NX] = self._x0_rows
-        self._ub[:NX] = self._x0_rows
+        if self._hover is not None:
+            self._x0_rows += self._x0_offset
+        nx = self._x0_rows.size
+        self._lb[:nx] = self._x0_rows
+        self._ub[:nx] = self._x0_rows
         return self._q, self._lb, self._ub
 
     def _osqp(self, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, str, bool, int, float]:
@@ -448,7 +504,11 @@ class LinearMPC(MPCStep):
     def _solve_das(self, x: np.ndarray, X_ref: np.ndarray) -> SolveOutcome:
         """The dual active set's solve (its buffers already hold the conversion; the plan copied)."""
         t0 = time.perf_counter()
-        sol = self._das.solve(x, X_ref)
+        x_qp = x
+        if self._hover is not None:  # the solver's state: rotor speeds as deviations from hover
+            self._ref_padded[:, :NX] = X_ref
+            x_qp, X_ref = x - self._hover, self._ref_padded
+        sol = self._das.solve(x_qp, X_ref)
         solve_s = time.perf_counter() - t0
         extra = {"update_s": 0.0, "qp_solve_s": solve_s, "active_bounds": int(sol.active.size)}
         if sol.status == "solved":
@@ -458,11 +518,13 @@ class LinearMPC(MPCStep):
 
     def _unpack(self, plan: tuple[np.ndarray, np.ndarray | None, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
         x0, z, U = plan
-        N = self.settings.N
+        N, nx = self.settings.N, self.qp.nx
+        hover = self._hover
         if z is None:  # the dual active set returns inputs only: roll the prediction model out
-            qp, X = self.qp, np.empty((N + 1, NX))
-            X[0] = x0
+            qp, X = self.qp, np.empty((N + 1, nx))
+            X[0] = x0 if hover is None else x0 - hover
             for k in range(N):
                 X[k + 1] = qp.A_d @ X[k] + qp.B_d @ (U[k] - qp.omega_h)
-            return X, U
-        return np.vstack([x0, z[: NX * N].reshape(N, NX)]), U
+            return (X, U) if hover is None else (X + hover, U)
+        X = z[: nx * N].reshape(N, nx)
+        return np.vstack([x0, X if hover is None else X + hover]), U

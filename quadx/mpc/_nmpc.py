@@ -24,10 +24,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
+from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
 from quadx.mpc._settings import NMPCSettings
 from quadx.mpc._step import ShootingStep, SolveOutcome, shooting_cold_guess, shooting_inputs
-from quadx.names import NX
 
 __all__ = ["NMPC", "ipopt_options"]
 
@@ -89,15 +88,18 @@ class NMPC(ShootingStep):
     Parameters
     ----------
     params : QuadParams
-        The prediction model's vehicle (the plant may differ).
+        The prediction model's vehicle (the plant may differ): with motor states
+        (``params.full()`` of a preset with ``tau_m > 0``) the NLP is built on the 16-state model
+        and the controller is called with the 16-state x (see :class:`quadx.mpc._step.MPCStep`).
     reference : Reference or callable, optional
         What to track (:class:`quadx.reference.Reference`, or a callable ``t -> x_ref`` (12,)).
         Default: hover where the first call finds the vehicle.
     settings : NMPCSettings, optional
         Horizon, weights, solver options; default task B's problem with an LQR terminal cost.
     terminal_cost : array_like, optional
-        Terminal weight Q_e (12 x 12), overriding ``settings.Q_e``. Without either, the LQR
-        Riccati matrix (:func:`quadx.mpc.lqr_terminal_cost`).
+        Terminal weight Q_e (12 x 12, or 16 x 16 with motor states), overriding
+        ``settings.Q_e``. Without either, the LQR Riccati matrix
+        (:func:`quadx.mpc.lqr_terminal_cost`, of the 16-state linearisation with motor states).
     fallback : Controller or None or "lqr"
         Used when a solve fails and the previous plan is used up. ``"lqr"`` (default): an
         :class:`quadx.linearize.LQRController` on the same reference; ``None``: hover speeds.
@@ -204,17 +206,18 @@ class NMPC(ShootingStep):
         """The warm-start point shifted by its age + 1 intervals, primal and dual."""
         w, lam_x, lam_g = self._warm
         N, m = self.settings.N, self._warm_age + 1
-        cut = m * NZ
-        last_v = w[(N - 1) * NZ + NX : N * NZ]
-        x_last = w[N * NZ :]
+        nx, nz = self.ocp.nx, self.ocp.nz
+        cut = m * nz
+        last_v = w[(N - 1) * nz + nx : N * nz]
+        x_last = w[N * nz :]
         tail_w, tail_lx = [], []
-        lx_last_v = lam_x[(N - 1) * NZ + NX : N * NZ]
+        lx_last_v = lam_x[(N - 1) * nz + nx : N * nz]
         for _ in range(m):
             x_last = np.asarray(self.ocp.shoot(x_last, last_v), dtype=float).ravel()
             tail_w += [last_v, x_last]
-            tail_lx += [lx_last_v, lam_x[N * NZ :]]
+            tail_lx += [lx_last_v, lam_x[N * nz :]]
         w_new = np.concatenate([w[cut:], *tail_w])
         lx_new = np.concatenate([lam_x[cut:], *tail_lx])
-        lg_new = np.concatenate([lam_g[m * NX :], np.tile(lam_g[-NX:], m)])
-        w_new[:NX] = x / self.ocp.x_scale
+        lg_new = np.concatenate([lam_g[m * nx :], np.tile(lam_g[-nx:], m)])
+        w_new[:nx] = x / self.ocp.x_scale
         return w_new, lx_new, lg_new

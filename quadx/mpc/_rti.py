@@ -55,7 +55,7 @@ from quadx.compile_cache import maybe_compile
 from quadx.errors import ParameterError
 from quadx.model import check_state
 from quadx.mpc._hpipm import HpipmOCP, hpipm_available
-from quadx.mpc._ocp import NZ, ShootingNLP, build_shooting_nlp
+from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
 from quadx.mpc._settings import (
     NMPCSettings,
     ShootingSettings,
@@ -182,13 +182,15 @@ class RTISettings(ShootingSettings):
         qp_fields = {} if qp is None else {name: getattr(qp, name) for name in QP_FIELDS}
         return cls(**settings.shooting_fields(), **qp_fields)
 
-    def conic_options(self, N: int) -> dict[str, Any]:
+    def conic_options(self, N: int, nx: int = NX) -> dict[str, Any]:
         """The options of ``casadi.conic`` (plugin solvers).
 
         Parameters
         ----------
         N : int
             Horizon, intervals.
+        nx : int
+            States per stage: 12, or 16 with motor states.
         """
         # No error on failure: the status is read from the stats (an error would also print the QP).
         base: dict[str, Any] = {"error_on_fail": False, "print_time": False}
@@ -198,7 +200,7 @@ class RTISettings(ShootingSettings):
             return {
                 **base,
                 "N": N,
-                "nx": [NX] * (N + 1),
+                "nx": [nx] * (N + 1),
                 "nu": [NU] * N + [0],  # the interface wants N + 1 entries
                 "ng": [0] * (N + 1),
                 "hpipm": {**hp, **self.qp_options},
@@ -276,12 +278,12 @@ class RTIFunctions:
             return build_rti_functions(ocp, self.N, plugin, compiled=False).step_function(ocp)
         n_w = ocp.n_w
         w, ref = ca.MX.sym("w", n_w), ca.MX.sym("ref", self.prepare_symbolic.size1_in(1))
-        x0, shift = ca.MX.sym("x0", NX), ca.MX.sym("shift")
+        x0, shift = ca.MX.sym("x0", ocp.nx), ca.MX.sym("shift")
         w_bar, A, lba, g = self.prepare_symbolic(w, ref, shift)
-        lbx = ca.vertcat(x0 / ca.DM(ocp.x_scale), ca.DM(ocp.lbw[NX:]))
-        ubx = ca.vertcat(x0 / ca.DM(ocp.x_scale), ca.DM(ocp.ubw[NX:]))
+        lbx = ca.vertcat(x0 / ca.DM(ocp.x_scale), ca.DM(ocp.lbw[ocp.nx :]))
+        ubx = ca.vertcat(x0 / ca.DM(ocp.x_scale), ca.DM(ocp.ubw[ocp.nx :]))
         w_next = self.feedback(A, lba, g, lbx, ubx, w_bar)[0]
-        u0 = ocp.omega_h + ocp.u_scale * w_next[NX:NZ]
+        u0 = ocp.omega_h + ocp.u_scale * w_next[ocp.nx : ocp.nz]
         return ca.Function(
             "rti_step", [w, ref, x0, shift], [u0, w_next, w_bar], ["w", "ref", "x0", "shift"], ["u0", "w_next", "w_bar"]
         )
@@ -310,15 +312,15 @@ def build_rti_functions(
     -------
     RTIFunctions
     """
-    n_w = ocp.n_w
+    n_w, nx, nz = ocp.n_w, ocp.nx, ocp.nz
     W, P = ocp.nlp["x"], ocp.nlp["p"]
     f = ocp.nlp["f"]
     H = ca.sparsify(ca.Function("rti_hess", [W, P], [ca.hessian(f, W)[0]])(0, 0))
     ref_sx = ca.SX.sym("ref", NX * (N + 1))
     grad = ca.Function("rti_grad", [W, P], [ca.gradient(f, W)])
-    g_ref = ca.Function("rti_cost_gradient", [ref_sx], [grad(ca.DM.zeros(n_w), ca.vertcat(ca.DM.zeros(NX), ref_sx))])
+    g_ref = ca.Function("rti_cost_gradient", [ref_sx], [grad(ca.DM.zeros(n_w), ca.vertcat(ca.DM.zeros(nx), ref_sx))])
 
-    xs, v = ca.SX.sym("xs", NX), ca.SX.sym("v", NU)
+    xs, v = ca.SX.sym("xs", nx), ca.SX.sym("v", NU)
     z = ca.vertcat(xs, v)
     F = ocp.shoot(xs, v)
     J = ca.jacobian(F, z)
@@ -329,19 +331,19 @@ def build_rti_functions(
         lin = ca.Function("rti_interval", [xs, v], [J, ca.mtimes(J, z) - F], ["xs", "v"], ["J", "b"])
 
     w, ref, shift = ca.MX.sym("w", n_w), ca.MX.sym("ref", NX * (N + 1)), ca.MX.sym("shift")
-    v_last, x_last = w[(N - 1) * NZ + NX : N * NZ], w[N * NZ :]
-    w_shifted = ca.vertcat(w[NZ:], v_last, ocp.shoot(x_last, v_last))
+    v_last, x_last = w[(N - 1) * nz + nx : N * nz], w[N * nz :]
+    w_shifted = ca.vertcat(w[nz:], v_last, ocp.shoot(x_last, v_last))
     w_bar = ca.if_else(shift, w_shifted, w)
-    Z = ca.reshape(w_bar[: N * NZ], NZ, N)
-    J_all, b_all = lin.map(N)(Z[:NX, :], Z[NX:, :])
+    Z = ca.reshape(w_bar[: N * nz], nz, N)
+    J_all, b_all = lin.map(N)(Z[:nx, :], Z[nx:, :])
     if direct:  # HPIPM's stage blocks: the Jacobians side by side and the offsets
         name, dynamics, names = "rti_prepare_blocks", J_all, ["J", "b"]
     else:  # sparse constraint rows A w = lba
-        offsets = list(range(0, N * NZ + 1, NZ))
-        minus_next = np.zeros((N * NX, n_w))
+        offsets = list(range(0, N * nz + 1, nz))
+        minus_next = np.zeros((N * nx, n_w))
         for k in range(N):
-            minus_next[k * NX : (k + 1) * NX, (k + 1) * NZ : (k + 1) * NZ + NX] = -np.eye(NX)
-        blocks = ca.horzcat(ca.diagcat(*ca.horzsplit(J_all, offsets)), ca.MX(N * NX, NX))
+            minus_next[k * nx : (k + 1) * nx, (k + 1) * nz : (k + 1) * nz + nx] = -np.eye(nx)
+        blocks = ca.horzcat(ca.diagcat(*ca.horzsplit(J_all, offsets)), ca.MX(N * nx, nx))
         name, dynamics, names = "rti_prepare", blocks + ca.sparsify(ca.DM(minus_next)), ["A", "lba"]
     outputs = [w_bar, dynamics, ca.vec(b_all), g_ref(ref)]
     prepare_sym = ca.Function(name, [w, ref, shift], outputs, ["w", "ref", "shift"], ["w_bar", *names, "g"])
@@ -351,8 +353,8 @@ def build_rti_functions(
     A = dynamics
 
     A_sp = A.sparsity()
-    qp = ca.conic("rti_qp", rti.qp_solver, {"h": H.sparsity(), "a": A_sp}, rti.conic_options(N))
-    Am, lba, g = ca.MX.sym("A", A_sp), ca.MX.sym("lba", N * NX), ca.MX.sym("g", n_w)
+    qp = ca.conic("rti_qp", rti.qp_solver, {"h": H.sparsity(), "a": A_sp}, rti.conic_options(N, nx))
+    Am, lba, g = ca.MX.sym("A", A_sp), ca.MX.sym("lba", N * nx), ca.MX.sym("g", n_w)
     lbx, ubx, w0 = ca.MX.sym("lbx", n_w), ca.MX.sym("ubx", n_w), ca.MX.sym("w0", n_w)
     sol = qp(h=H, g=g, a=Am, lba=lba, uba=lba, lbx=lbx, ubx=ubx, x0=w0)
     # Every output of the conic is used: CasADi 3.8's hpipm plugin crashes otherwise.
@@ -374,13 +376,13 @@ class _Buffers:
     """
 
     def __init__(self, fns: RTIFunctions, ocp: ShootingNLP, N: int) -> None:
-        n_w = ocp.n_w
+        n_w, nx, nz = ocp.n_w, ocp.nx, ocp.nz
         blocks = fns.layout == "blocks"
-        n_a = NX * NZ * N if blocks else fns.A_sparsity.nnz()
+        n_a = nx * nz * N if blocks else fns.A_sparsity.nnz()
         self.w = np.zeros(n_w)  # the QP solution; the next preparation reads it
         self.ref = np.zeros(NX * (N + 1))
         self.shift = np.zeros(1)
-        self.w_bar, self.A, self.lba, self.g = np.zeros(n_w), np.zeros(n_a), np.zeros(N * NX), np.zeros(n_w)
+        self.w_bar, self.A, self.lba, self.g = np.zeros(n_w), np.zeros(n_a), np.zeros(N * nx), np.zeros(n_w)
         self.lbx, self.ubx = ocp.lbw.astype(float).copy(), ocp.ubw.astype(float).copy()
         self.prep_buf, self.prep = fns.prepare.buffer()
         for i, a in enumerate((self.w, self.ref, self.shift)):
@@ -392,11 +394,11 @@ class _Buffers:
             r = fns.rti
             H = np.asarray(ca.densify(fns.H), dtype=float)
             self.hpipm = HpipmOCP(
-                N, NX, NU, H, self.lbx, self.ubx, self.A, self.lba, self.g, self.w,
+                N, nx, NU, H, self.lbx, self.ubx, self.A, self.lba, self.g, self.w,
                 mode=r.hpipm_mode, tol=r.qp_tol, iter_max=r.qp_max_iter, warm_start=r.qp_warm_start,
             )  # fmt: skip
             return
-        self.cost, self.lam_a, self.lam_x = np.zeros(1), np.zeros(N * NX), np.zeros(n_w)
+        self.cost, self.lam_a, self.lam_x = np.zeros(1), np.zeros(N * nx), np.zeros(n_w)
         self.fb_buf, self.fb = fns.feedback.buffer()
         for i, a in enumerate((self.A, self.lba, self.g, self.lbx, self.ubx, self.w_bar)):
             self.fb_buf.set_arg(i, memoryview(a))
@@ -544,8 +546,9 @@ class RTI(ShootingStep):
 
         Parameters
         ----------
-        x : numpy.ndarray, shape (12,)
-            State (order :data:`quadx.names.STATE_NAMES`; m, m/s, rad, rad/s).
+        x : numpy.ndarray, shape (nx,)
+            State (order :data:`quadx.names.STATE_NAMES`; m, m/s, rad, rad/s; with motor states
+            the 4 actual rotor speeds follow, rad/s).
 
         Returns
         -------
@@ -563,8 +566,8 @@ class RTI(ShootingStep):
             if code != 0:
                 return False, f"QP failed: hpipm status {code}", iterations, feedback_s
         else:
-            b.lbx[:NX] = xs
-            b.ubx[:NX] = xs
+            b.lbx[: self.ocp.nx] = xs
+            b.ubx[: self.ocp.nx] = xs
             try:
                 b.fb()
             except RuntimeError as exc:
@@ -632,7 +635,7 @@ class RTI(ShootingStep):
         Parameters
         ----------
         t, x
-            Time (s) and state (12,), as for :meth:`quadx.sim.Controller.__call__`.
+            Time (s) and state (:attr:`nx`,), as for :meth:`quadx.sim.Controller.__call__`.
         max_iter : int
             Largest number of SQP iterations.
         tol : float
@@ -644,7 +647,7 @@ class RTI(ShootingStep):
             A QP failed or ``max_iter`` iterations did not converge.
         """
         t = float(t)
-        x = check_state(x, name="x")
+        x = check_state(x, name="x", model=self._state_model)
         if self.reference is None:
             self._hover_here(x)
         b = self._buf

@@ -30,16 +30,16 @@ from typing import Any
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.model import check_state
+from quadx.model import build_model, check_state
 from quadx.mpc._fallback import PlanFallback
-from quadx.mpc._ocp import NZ, ShootingNLP
+from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._settings import MPCSettings, weight_matrix
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.reference import Reference, as_reference, check_thrust, hover_reference
 from quadx.sim import Controller, StepRecord
 
-__all__ = ["MPCPrediction", "MPCStep", "ShootingStep", "SolveOutcome", "lqr_terminal_cost"]
+__all__ = ["MPCPrediction", "MPCStep", "ShootingStep", "SolveOutcome", "lqr_terminal_cost", "pad_state_weight"]
 
 log = logging.getLogger(__name__)
 
@@ -59,8 +59,9 @@ class MPCPrediction:
     ----------
     t : numpy.ndarray, shape (N + 1,)
         Times of the predicted states, s.
-    X : numpy.ndarray, shape (N + 1, 12)
-        Predicted states (SI units); ``X[0]`` is the state the solve started from.
+    X : numpy.ndarray, shape (N + 1, nx)
+        Predicted states (SI units); ``X[0]`` is the state the solve started from. nx = 12, or
+        16 for a prediction model with motor states (the actual rotor speeds last, rad/s).
     U : numpy.ndarray, shape (N, 4)
         Planned rotor speeds, rad/s.
     X_ref : numpy.ndarray, shape (N + 1, 12)
@@ -112,9 +113,12 @@ class SolveOutcome:
 
 
 def lqr_terminal_cost(params: QuadParams, settings: MPCSettings) -> np.ndarray:
-    """The discrete LQR Riccati matrix at hover, 12 x 12.
+    """The discrete LQR Riccati matrix at hover, nx x nx.
 
-    For the stage weights of ``settings``.
+    For the stage weights of ``settings``: 12 x 12 on the seed's model; with motor states
+    (``params.has_motor_states``) 16 x 16, the Riccati matrix of the motor-aware (16-state)
+    linearisation for the stage cost the MPCs use, ``Q`` on the seed states and no weight on
+    the actual rotor speeds.
 
     Parameters
     ----------
@@ -125,33 +129,54 @@ def lqr_terminal_cost(params: QuadParams, settings: MPCSettings) -> np.ndarray:
     """
     from quadx.linearize import design_lqr
 
-    return np.asarray(design_lqr(params, Q=settings.Q, R=settings.R, dt=settings.dt).S, dtype=float)
+    nx = NX + NU if params.has_motor_states else NX
+    Q = pad_state_weight(settings.Q, nx)
+    return np.asarray(design_lqr(params, Q=Q, R=settings.R, dt=settings.dt).S, dtype=float)
+
+
+def pad_state_weight(W: np.ndarray, nx: int) -> np.ndarray:
+    """A 12 x 12 weight on the seed states as an nx x nx one (zero on the rotor speeds).
+
+    Parameters
+    ----------
+    W : numpy.ndarray, shape (12, 12) or (nx, nx)
+        The weight (an nx x nx one is returned as it is).
+    nx : int
+        States of the prediction model.
+    """
+    if W.shape[0] == nx:
+        return W
+    out = np.zeros((nx, nx))
+    out[:NX, :NX] = W
+    return out
 
 
 @lru_cache(maxsize=8)
-def _input_index(N: int) -> np.ndarray:
+def _input_index(N: int, nx: int = NX) -> np.ndarray:
     """Indices (N, 4) of the scaled inputs v_0 .. v_{N-1} in a shooting NLP's decision vector."""
-    index = np.arange(N)[:, None] * NZ + NX + np.arange(NU)
+    index = np.arange(N)[:, None] * (nx + NU) + nx + np.arange(NU)
     index.setflags(write=False)
     return index
 
 
 def shooting_inputs(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
     """The planned rotor speeds (N, 4), rad/s, in a shooting NLP's decision vector ``w``."""
-    return ocp.omega_h + ocp.u_scale * w[_input_index(N)]
+    return ocp.omega_h + ocp.u_scale * w[_input_index(N, ocp.nx)]
 
 
 def shooting_states(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
-    """The predicted states (N + 1, 12), SI units, in a shooting NLP's decision vector ``w``."""
-    return np.vstack([w[: N * NZ].reshape(N, NZ)[:, :NX], w[N * NZ :]]) * ocp.x_scale
+    """The predicted states (N + 1, nx), SI units, in a shooting NLP's decision vector ``w``."""
+    nx, nz = ocp.nx, ocp.nz
+    return np.vstack([w[: N * nz].reshape(N, nz)[:, :nx], w[N * nz :]]) * ocp.x_scale
 
 
 def shooting_cold_guess(ocp: ShootingNLP, N: int, x: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Fill ``w`` with the cold guess: every state ``x`` (12,), every input hover; ``w`` returned."""
+    """Fill ``w`` with the cold guess: every state ``x`` (nx,), every input hover; ``w`` returned."""
+    nx, nz = ocp.nx, ocp.nz
     xs = x / ocp.x_scale
-    w[: N * NZ].reshape(N, NZ)[:, :NX] = xs
-    w[: N * NZ].reshape(N, NZ)[:, NX:] = 0.0
-    w[N * NZ :] = xs
+    w[: N * nz].reshape(N, nz)[:, :nx] = xs
+    w[: N * nz].reshape(N, nz)[:, nx:] = 0.0
+    w[N * nz :] = xs
     return w
 
 
@@ -165,7 +190,12 @@ class MPCStep:
     Parameters
     ----------
     params : QuadParams
-        The prediction model's vehicle.
+        The prediction model's vehicle: with motor states (``params.has_motor_states``, e.g.
+        ``QuadParams.preset("crazyflie").full()``) the MPC predicts with the 16-state model and is
+        called with the 16-state x, the seed's 12 followed by the actual rotor speeds (rad/s). In
+        simulation these come from the plant state (:func:`quadx.sim.run_closed_loop` passes the
+        first :attr:`nx` entries); on a vehicle they would come from the ESCs' speed telemetry or
+        an estimator. The reference stays the seed's 12 states.
     reference : Reference or callable, optional
         What to track (a plain callable ``t -> x_ref`` is adapted by
         :func:`quadx.reference.as_reference`). Default: hover where the first call finds the
@@ -174,8 +204,9 @@ class MPCStep:
         The controller's settings, an instance of its ``_settings_class`` (``None``: the
         defaults).
     terminal_cost : array_like, optional
-        Terminal weight Q_e (12 x 12) overriding ``settings.Q_e``; without either,
-        :func:`lqr_terminal_cost`.
+        Terminal weight Q_e overriding ``settings.Q_e``: 12 x 12 on the seed states, or with
+        motor states also 16 x 16; without either, :func:`lqr_terminal_cost` (16 x 16 with
+        motor states). A 12 x 12 weight on a 16-state model leaves the rotor speeds unweighted.
     fallback : Controller or None or "lqr"
         Used when a solve fails and the previous plan is used up
         (:class:`quadx.mpc._fallback.PlanFallback`).
@@ -189,7 +220,9 @@ class MPCStep:
     reference : Reference or None
         What the controller tracks (``None`` until the first call without one).
     Q_e : numpy.ndarray
-        The terminal weight in use (12 x 12).
+        The terminal weight in use, nx x nx.
+    nx : int
+        Length of the state the controller is called with: 12, or 16 with motor states.
     last_step : StepRecord
         Of the latest call.
     n_solves, n_failures, n_fallbacks : int
@@ -223,10 +256,14 @@ class MPCStep:
         if not isinstance(settings, settings_cls):
             article = "an" if settings_cls.__name__[0] in "AEIOUNMR" else "a"
             raise ParameterError(f"settings must be {article} {settings_cls.__name__}, got {type(settings).__name__}")
+        model = build_model(params)
+        self.nx = model.nx
+        self._state_model = model if model.has_motor_states else None  # check_state's shape
         if terminal_cost is not None:
-            Q_e = weight_matrix(terminal_cost, NX, "Q_e", owner=settings_cls.__name__)
+            n = self.nx if np.shape(terminal_cost) in ((self.nx, self.nx), (self.nx,)) else NX
+            Q_e = pad_state_weight(weight_matrix(terminal_cost, n, "Q_e", owner=settings_cls.__name__), self.nx)
         elif settings.Q_e is not None:
-            Q_e = settings.Q_e
+            Q_e = pad_state_weight(settings.Q_e, self.nx)
         else:
             Q_e = lqr_terminal_cost(params, settings)
         self.params, self.settings, self.Q_e = params, settings, Q_e
@@ -250,7 +287,7 @@ class MPCStep:
         self.last_step = StepRecord()
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
-        """Rotor speeds (4,), rad/s, for state ``x`` (12,) at time ``t`` (s).
+        """Rotor speeds (4,), rad/s, for state ``x`` (:attr:`nx`,) at time ``t`` (s).
 
         Raises
         ------
@@ -261,7 +298,7 @@ class MPCStep:
         """
         t_call = time.perf_counter()
         t = float(t)
-        x = check_state(x, name="x")
+        x = check_state(x, name="x", model=self._state_model)
         if self.reference is None:
             self._hover_here(x)
         times, X_ref = self._reference_window(t, x)
@@ -312,11 +349,11 @@ class MPCStep:
         raise NotImplementedError
 
     def _solve(self, t: float, x: np.ndarray, X_ref: np.ndarray) -> SolveOutcome:  # pragma: no cover
-        """Solve for the state ``x`` (12,) at ``t`` (s) tracking ``X_ref`` (N + 1, 12)."""
+        """Solve for the state ``x`` (:attr:`nx`,) at ``t`` (s) tracking ``X_ref`` (N + 1, 12)."""
         raise NotImplementedError
 
     def _unpack(self, plan: Any) -> tuple[np.ndarray, np.ndarray]:  # pragma: no cover
-        """``(X (N + 1, 12), U (N, 4))`` from what :meth:`_solve` returned as ``plan``."""
+        """``(X (N + 1, nx), U (N, 4))`` from what :meth:`_solve` returned as ``plan``."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------ the reference window
