@@ -131,6 +131,24 @@ def test_seed_prediction_flips_over_on_the_full_plant(flight, kind):
         assert res.t[flipped[0]] == pytest.approx(0.65, abs=0.1)
 
 
+@pytest.mark.slow
+def test_prediction_model_figure_marks_the_flip(flight):
+    from quadx.viz import prediction_model_figure
+
+    runs = {"seed prediction": flight("nmpc", "seed-on-full").result, "full prediction": flight("nmpc", "full").result}
+    fig = prediction_model_figure(runs)
+    track, tilt = fig.axes
+    for ax in (track, tilt):
+        assert "[m]" in ax.get_xlabel() or "[s]" in ax.get_xlabel()
+        assert "[" in ax.get_ylabel()
+    legend = [t.get_text() for t in tilt.get_legend().get_texts()]
+    assert any(t.startswith("seed prediction (RMSE") and "flips at 0.65 s" in t for t in legend)
+    assert any(t.startswith("full prediction (RMSE 0.07") and "flips" not in t for t in legend)
+    assert "seed prediction: upside down" in legend
+    ref = runs["full prediction"].X_ref
+    assert track.get_xlim()[1] < ref[:, 0].max() + 1.0  # the track stays on the figure's scale
+
+
 # --------------------------------------------------------------------------------- the problem
 
 

@@ -14,6 +14,7 @@ from quadx.viz._closed_loop import (
     step_response_figure,
     trajectory_figure,
 )
+from quadx.viz._fidelity import prediction_model_figure
 from quadx.viz._structure import dependency_figure
 from quadx.viz._tracking import path3d_figure, solve_time_figure
 
@@ -23,6 +24,7 @@ __all__ = [
     "new_figure",
     "path3d_figure",
     "pole_map_figure",
+    "prediction_model_figure",
     "roa_figure",
     "save_figure",
     "solve_time_figure",
