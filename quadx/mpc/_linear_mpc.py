@@ -205,7 +205,7 @@ class LinearMPCQP:
 
     @property
     def n(self) -> int:
-        """Number of variables, (nx + 4) N: z = [x_1 .. x_N, v_0 .. v_{N-1}]."""
+        """Variables, (nx + 4) N: z = [x_1 .. x_N, v_0 .. v_{N-1}]."""
         return int(self.P.shape[0])
 
     @property
