@@ -245,6 +245,24 @@ def test_nmpc_and_rti_find_the_same_16_state_plan(full):
     assert np.abs(a.X[1, 12:] - a.U[0]).max() > 0.2 * np.abs(x[12:] - a.U[0]).max()
 
 
+@pytest.mark.parametrize("kind", ["nmpc", "rti", "linear-mpc"])
+def test_the_tilt_box_holds_with_motor_states(full, kind):
+    """2 m to fly with a 10 deg tilt limit: roll and pitch are boxed on the 16-state plan (OSQP to
+    its tolerance)."""
+    ref = hover_reference((2.0, 0.0, 1.0))
+    mpc = {
+        "nmpc": lambda: NMPC(full, ref, settings=NMPCSettings(tilt_max_deg=10.0, compiled=False), fallback=None),
+        "rti": lambda: RTI(full, ref, settings=RTISettings(tilt_max_deg=10.0, compiled=False), fallback=None),
+        "linear-mpc": lambda: LinearMPC(full, ref, settings=LinearMPCSettings(tilt_max_deg=10.0), fallback=None),
+    }[kind]()
+    mpc(0.0, hover_trim(full, position=(0.0, 0.0, 1.0)).x)
+    X, box = mpc.prediction.X, mpc.settings.tilt_box_rad
+    assert mpc.last_step.success and X.shape == (mpc.settings.N + 1, 16)
+    slack = 2e-3 if kind == "linear-mpc" else 1e-8
+    assert np.abs(X[1:, 6:8]).max() <= box + slack
+    assert np.abs(X[1:, 6:8]).max() >= box - 1e-3  # the limit is what holds the vehicle back
+
+
 def test_a_16_state_mpc_needs_the_rotor_speeds(full):
     ref = hover_reference((0.0, 0.0, 1.0))
     mpc = LinearMPC(full, ref, fallback=None)
