@@ -135,7 +135,7 @@ def lqr_terminal_cost(params: QuadParams, settings: MPCSettings) -> np.ndarray:
 
 
 def pad_state_weight(W: np.ndarray, nx: int) -> np.ndarray:
-    """A 12 x 12 weight on the seed states as an nx x nx one (zero on the rotor speeds).
+    """A seed-state weight padded to nx x nx (zero on rotor speeds).
 
     Parameters
     ----------
