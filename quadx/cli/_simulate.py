@@ -171,7 +171,7 @@ def add_parser(sub) -> None:
         "--controller-model",
         choices=MODELS,
         default="seed",
-        help="the controller's design model: physical terms on (full) or off (seed, default)",
+        help="the controller's design (an MPC's prediction) model: physical terms on (full) or off (seed, default)",
     )
     p.add_argument("--out", default=None, metavar="FILE", help="save the run to an .npz file")
     p.add_argument(
