@@ -9,7 +9,7 @@ from quadx.campaign import simulate_batch
 from quadx.errors import ParameterError
 from quadx.linearize import LQRController, design_lqr
 from quadx.model import simulate
-from quadx.sim import run_closed_loop
+from quadx.sim import run_closed_loop, vehicle_lost
 
 M, N, DT = 6, 50, 0.01
 
@@ -71,12 +71,18 @@ def test_batch_lqr_equals_closed_loop_runner(crazyflie, settings, inputs):
     assert len(np.unique(targets[:, 8])) == M
     res = simulate_batch(crazyflie, x0, dt=DT, n_steps=N, controller=ctrl, x_ref=targets)
     assert res.U.shape == (M, N, 4) and not res.diverged.any()
+    flipped = (vehicle_lost(res.X) == 2).any(axis=1)
     for i in range(M):
         one = run_closed_loop(crazyflie, LQRController(design, reference=targets[i], **settings), x0[i], N * DT, DT)
-        np.testing.assert_allclose(res.U[i], one.U, rtol=1e-11, atol=1e-9)
-        np.testing.assert_allclose(res.X[i], one.X, rtol=1e-10, atol=1e-9)
+        assert one.diverged == flipped[i], one.message  # the runner stops where the batch vehicle flips
+        k = len(one.U)
+        np.testing.assert_allclose(res.U[i, :k], one.U, rtol=1e-11, atol=1e-9)
+        np.testing.assert_allclose(res.X[i, : k + 1], one.X, rtol=1e-10, atol=1e-9)
     if settings.get("yaw_scheduling", True):  # the yaw goes to the target the short way
+        assert not flipped.any()
         np.testing.assert_allclose(np.cos(res.X[:, -1, 8] - targets[:, 8]), 1.0, atol=0.05)
+    else:  # a yaw error near pi swung the long way round flips vehicles over: a crash
+        assert flipped.any() and not flipped.all()
 
 
 def test_batch_rejects_bad_input(crazyflie):

@@ -121,14 +121,13 @@ def test_full_prediction_tracks_the_figure_eight_on_the_full_plant(flight, kind)
 @pytest.mark.parametrize("kind", list(MPCS))
 def test_seed_prediction_flips_over_on_the_full_plant(flight, kind):
     """Measured: tilt past 90 deg at 0.65 s (NMPC, as RotorPy's plant showed), 0.85 s (RTI),
-    0.8 s (both linear MPCs); the RTI and the dual active set then reach the Euler singularity."""
+    0.8 s (both linear MPCs); the runner then ends the run, the vehicle lost."""
     res = flight(kind, "seed-on-full").result
-    tilt = tilt_deg(res.X)
-    flipped = np.flatnonzero(tilt > 90.0)
-    assert flipped.size and res.t[flipped[0]] < 1.0
-    assert res.diverged or res.position_error[-1] > 1.0
+    assert res.diverged and "flipped over" in res.message, res.message
+    t_lost = res.t[-1] + res.dt
+    assert t_lost < 1.0 and tilt_deg(res.X)[-1] > 20.0  # past 90 deg within the next 50 ms sample
     if kind == "nmpc":
-        assert res.t[flipped[0]] == pytest.approx(0.65, abs=0.1)
+        assert t_lost == pytest.approx(0.65, abs=0.1)
 
 
 @pytest.mark.slow
@@ -306,7 +305,7 @@ def simulate_json(capsys, controller: str, model: str) -> dict:
 @pytest.mark.parametrize("controller", ["nmpc", "rti", "linear-mpc"])
 def test_cli_full_model_mpc_recovers_hover_on_the_full_plant(capsys, controller):
     """``--controller-model full`` for the MPCs: from the demo's start it recovers hover; the seed
-    prediction on the same plant flips over and reaches the Euler singularity."""
+    prediction on the same plant flips over and the run ends there."""
     motor = simulate_json(capsys, controller, "full")
     assert motor["plant_model"] == motor["controller_model"] == "full"
     assert motor["converged"] is True and motor["diverged"] is False
@@ -315,8 +314,8 @@ def test_cli_full_model_mpc_recovers_hover_on_the_full_plant(capsys, controller)
     assert list(motor["final_state_named"]) == list(STATE_NAMES + ROTOR_STATE_NAMES)
     seed = simulate_json(capsys, controller, "seed")
     assert seed["controller_model"] == "seed"
-    assert seed["diverged"] is True and seed["converged"] is False and seed["max_tilt_deg"] > 90.0
-    assert seed["final_position_error_m"] > 1.0 and seed["duration_s"] < 5.0
+    assert seed["diverged"] is True and seed["converged"] is False and "flipped over" in seed["message"]
+    assert seed["duration_s"] < 5.0
     for key in ("rmse_m", "max_tilt_deg", "saturation_fraction", "solve_ms", "mean_iterations", "message"):
         assert key in motor and key in seed
 

@@ -148,13 +148,13 @@ def test_motor_aware_lqr_recovers_hover_on_the_full_plant(full):
 
 
 def test_seed_model_lqr_loses_the_full_plant(full):
-    """Measured: the continuous seed LQR reaches the Euler singularity at about 2.5 s; the
-    discrete one at 100 Hz stays off the singularity but ends hundreds of metres away."""
+    """Measured: the continuous seed LQR flips the vehicle over at 1.72 s, the discrete one at
+    100 Hz at 2.72 s, both with the rotors at a limit on most steps."""
     cont = fly(full, full.seed(), dt=None)
-    assert cont.diverged and 1.5 < cont.t[-1] < 4.0
+    assert cont.diverged and "flipped over" in cont.message and 1.5 < cont.t[-1] < 4.0
     disc = fly(full, full.seed(), dt=DT)
-    assert not disc.converged() and disc.metrics["final_position_error_m"] > 10.0
-    assert disc.metrics["saturation_fraction"] > 0.5
+    assert disc.diverged and "flipped over" in disc.message and 2.0 < disc.t[-1] < 4.0
+    assert not disc.converged() and disc.metrics["saturation_fraction"] > 0.5
     # the same seed LQR on the seed plant is fine: the motors are what it does not survive
     assert fly(full.seed(), full.seed(), dt=DT).converged()
 
@@ -193,7 +193,7 @@ def test_cli_plant_and_controller_models(capsys):
     assert motor["final_position_error_m"] <= 0.05 and len(motor["final_state"]) == 16
     seed_on_full = simulate_json(capsys, "--plant-model", "full")
     assert seed_on_full["controller_model"] == "seed"
-    assert seed_on_full["converged"] is False and seed_on_full["final_position_error_m"] > 10.0
+    assert seed_on_full["converged"] is False and seed_on_full["diverged"] is True  # flipped over
     default = simulate_json(capsys)  # today's behaviour: both seed, 12 states
     assert default["plant_model"] == default["controller_model"] == "seed"
     assert default["converged"] is True and len(default["final_state"]) == 12

@@ -12,6 +12,7 @@ from quadx.errors import ParameterError
 from quadx.linearize import LQRController, design_lqr
 from quadx.model import simulate
 from quadx.sim import (
+    LOST_REASONS,
     ClosedLoopResult,
     Controller,
     OpenLoop,
@@ -21,6 +22,7 @@ from quadx.sim import (
     run_closed_loop,
     step_reference,
     tilt_deg,
+    vehicle_lost,
 )
 
 
@@ -348,3 +350,22 @@ def test_plant_integrators_agree(crazyflie, lqr_design, method, tol):
     ref = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 1.0, 0.01, substeps=4)
     other = run_closed_loop(crazyflie, LQRController(lqr_design), x0, 1.0, 0.01, plant_method=method)
     assert np.abs(other.X[:, :3] - ref.X[:, :3]).max() < tol
+
+
+def test_vehicle_lost_names_each_reason():
+    """Hover flies; NaN, pitch at the singularity and a roll past 90 deg are lost, in that order."""
+    X = np.zeros((5, 16))
+    X[1, 3] = np.nan
+    X[2, 7] = math.radians(89.5)
+    X[3, 6] = math.radians(91.0)
+    X[4, 6] = math.radians(89.0)
+    assert vehicle_lost(X).tolist() == [-1, 0, 1, 2, -1]
+    assert LOST_REASONS[int(vehicle_lost(X[3]))].startswith("flipped over")
+
+
+def test_a_roll_flip_ends_the_run(crazyflie):
+    """Right rotors fast, left slow: the vehicle rolls over (theta stays 0) and the run is lost."""
+    res = run_closed_loop(crazyflie, OpenLoop(crazyflie, [2500.0, 500.0, 500.0, 2500.0]), np.zeros(12), 5.0, 0.01)
+    assert res.diverged and "flipped over" in res.message, res.message
+    assert abs(res.X[-1, 7]) < 1e-9 and 80.0 < abs(math.degrees(res.X[-1, 6])) < 90.0
+    assert (vehicle_lost(res.X) == -1).all()  # the log ends at the last state before

@@ -7,7 +7,7 @@ set-point and whose plant has no disturbance, every run of a sweep point is a ve
 :func:`quadx.campaign.simulate_batch` call (per-vehicle parameters, the LQR law in the compiled
 code). Each run draws its plant and initial state exactly as :func:`quadx.campaign.execute_run`
 does, and its record has the same metrics (:func:`quadx.sim.closed_loop_metrics`, the
-trajectory cut where it left the model's domain), with ``"batch": true``; the controller's step
+trajectory cut where the vehicle was lost, as the runner cuts it), with ``"batch": true``; the controller's step
 time is not measured (0).
 """
 
@@ -24,13 +24,11 @@ from quadx.campaign._execute import _METRICS, _cached_case, _case_key, _jsonable
 from quadx.campaign._plant import Disturbance, perturb_params, spread_state
 from quadx.campaign._spec import CampaignSpec, RunSpec
 from quadx.errors import ParameterError
-from quadx.model import THETA_LIMIT
-from quadx.names import NX, STATE_INDEX
-from quadx.sim import ClosedLoopResult, StepRecord, closed_loop_metrics
+from quadx.names import NX
+from quadx.sim import LOST_REASONS, ClosedLoopResult, StepRecord, closed_loop_metrics, vehicle_lost
 
 __all__ = ["batch_ineligibility", "execute_batch"]
 
-_ITHETA = STATE_INDEX["theta"]
 
 #: Vehicles per batch call (bounds the memory of one call).
 MAX_VEHICLES: int = 2000
@@ -109,11 +107,12 @@ def _group(runs: list[RunSpec], threads: int | None) -> list[dict[str, Any]]:
     out = []
     for i, run in enumerate(runs):
         X, U = batch.X[i], batch.U[i]
-        bad = ~np.isfinite(X).all(axis=1) | (np.abs(X[:, _ITHETA]) >= THETA_LIMIT)
+        lost = vehicle_lost(X)
+        bad = lost >= 0
         diverged, message, end = bool(bad.any()), "", n
-        if diverged:  # cut where the runner would have stopped
+        if diverged:  # cut where the runner would have stopped, with its message
             end = int(np.argmax(bad)) - 1
-            message = f"plant left the model's domain at t = {t[end + 1]:g} s"
+            message = f"vehicle lost at t = {t[end + 1]:g} s ({LOST_REASONS[lost[end + 1]]})"
         res = ClosedLoopResult(
             t=t[: end + 1],
             X=X[: end + 1],

@@ -1,7 +1,8 @@
 """Score a campaign's results folder per sweep value: success, RMSE, tilt, solve times, fallbacks.
 
-A run *succeeded* when it flew to the end inside the model's domain (``status = "ok"``); it
-*failed* when it diverged (Euler singularity or a non-finite state) or raised (``"error"``, with
+A run *succeeded* when it flew to the end without losing the vehicle (``status = "ok"``); it
+*failed* when it diverged (:func:`quadx.sim.vehicle_lost`: Euler singularity, flipped over or a
+non-finite state) or raised (``"error"``, with
 its message kept). Distributions are over the runs that flew (ok or diverged): position RMSE
 (m), max tilt (deg), and the controller's per-run median and p90 step times (ms).
 """
@@ -103,7 +104,7 @@ class CampaignReport:
 
     @property
     def succeeded(self) -> int:
-        """Runs that flew to the end inside the model's domain."""
+        """Runs that flew to the end without losing the vehicle."""
         return sum(r["status"] == "ok" for r in self.records)
 
     def to_dict(self) -> dict[str, Any]:

@@ -38,6 +38,7 @@ from quadx.sim._experiments import (
 from quadx.sim._open_loop import OpenLoop
 from quadx.sim._protocol import Controller, StatelessController, StepRecord
 from quadx.sim._runner import (
+    LOST_REASONS,
     SETTLE_TOL_M,
     SUMMARY_METRICS,
     ClosedLoopResult,
@@ -45,9 +46,11 @@ from quadx.sim._runner import (
     plant_step,
     run_closed_loop,
     tilt_deg,
+    vehicle_lost,
 )
 
 __all__ = [
+    "LOST_REASONS",
     "SETTLE_TOL_M",
     "SUMMARY_METRICS",
     "ClosedLoopResult",
@@ -71,4 +74,5 @@ __all__ = [
     "step_responses",
     "tilt_deg",
     "tilted_state",
+    "vehicle_lost",
 ]

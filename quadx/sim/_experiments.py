@@ -125,9 +125,9 @@ class RegionOfAttraction:
     azimuths_deg : numpy.ndarray, shape (na,)
         Directions of offset and tilt, deg from +x.
     converged : numpy.ndarray of bool, shape (nt, no, na)
-        Ended within ``tol_m`` of the target, slower than 0.1 m/s, without leaving the model's domain.
+        Ended within ``tol_m`` of the target, slower than 0.1 m/s, without losing the vehicle.
     diverged : numpy.ndarray of bool, shape (nt, no, na)
-        Reached the Euler singularity or a non-finite state.
+        The vehicle was lost (:func:`quadx.sim.vehicle_lost`).
     final_error_m : numpy.ndarray, shape (nt, no, na)
         Final distance to the target, m (``nan`` where diverged).
     max_tilt_deg : numpy.ndarray, shape (nt, no, na)

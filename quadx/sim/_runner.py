@@ -60,6 +60,35 @@ _LIMIT_RTOL: float = 1e-9
 _IPHI, _ITHETA = STATE_INDEX["phi"], STATE_INDEX["theta"]
 
 
+LOST_REASONS: tuple[str, ...] = ("non-finite state", "theta at the Euler singularity", "flipped over: tilt past 90 deg")
+
+
+def vehicle_lost(X: np.ndarray) -> np.ndarray:
+    """Where the vehicle is lost along states ``X`` (..., 12+).
+
+    Lost, by reason (an index into :data:`LOST_REASONS`, -1 while it flies): 0 a non-finite
+    state; 1 pitch at the Euler singularity (``abs(theta) >= THETA_LIMIT``); 2 flipped over,
+    the body z axis pointing down (``cos(phi) cos(theta) <= 0``, tilt past 90 deg).
+
+    Parameters
+    ----------
+    X : numpy.ndarray, shape (..., nx)
+        States (seed order first), SI units.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (...)
+        The first reason that applies, or -1.
+    """
+    X = np.asarray(X, dtype=float)
+    finite = np.isfinite(X).all(axis=-1)
+    with np.errstate(invalid="ignore"):
+        phi, theta = X[..., _IPHI], X[..., _ITHETA]
+        singular = ~(np.abs(theta) < THETA_LIMIT)
+        flipped = ~(np.cos(phi) * np.cos(theta) > 0.0)
+    return np.where(~finite, 0, np.where(singular, 1, np.where(flipped, 2, -1)))
+
+
 @lru_cache(maxsize=32)
 def plant_step(params: QuadParams, dt: float, method: Method = "rk4", substeps: int = 1) -> ca.Function:
     """The plant's ``step(x, u) -> x_next`` over ``dt`` (s): the model's step with ``params`` folded."""
@@ -104,8 +133,8 @@ class ClosedLoopResult:
     params : QuadParams
         The plant's parameters.
     diverged : bool
-        The plant left the model's domain (``abs(theta) >= 89 deg`` or a non-finite state); the
-        trajectories stop at the last valid state.
+        The vehicle was lost (:func:`vehicle_lost`: a non-finite state, ``abs(theta) >= 89 deg``
+        or flipped over past 90 deg of tilt); the trajectories stop at the last state before.
     message : str
         Why the run stopped early, or ``""``.
     metrics : dict
@@ -315,8 +344,9 @@ def run_closed_loop(
     Returns
     -------
     ClosedLoopResult
-        With ``metrics`` filled. A plant that reaches the Euler singularity or a non-finite state
-        ends the run early with ``diverged=True`` (no exception).
+        With ``metrics`` filled. A plant that reaches the Euler singularity, flips over (tilt
+        past 90 deg) or reaches a non-finite state ends the run early with ``diverged=True``
+        (no exception).
 
     Raises
     ------
@@ -394,12 +424,10 @@ def run_closed_loop(
         rec = getattr(controller, "last_step", None)
         records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
         x_next = np.asarray(plant(k, X[k], u), dtype=float).ravel()
-        if not np.isfinite(x_next).all() or abs(x_next[_ITHETA]) >= THETA_LIMIT:
+        why = int(vehicle_lost(x_next))
+        if why >= 0:
             diverged, k_end = True, k
-            message = (
-                f"plant left the model's domain at t = {t[k + 1]:g} s "
-                f"({'non-finite state' if not np.isfinite(x_next).all() else 'theta at the Euler singularity'})"
-            )
+            message = f"vehicle lost at t = {t[k + 1]:g} s ({LOST_REASONS[why]})"
             log.info(message)
             break
         X[k + 1] = x_next

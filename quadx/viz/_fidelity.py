@@ -9,7 +9,6 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 
-import numpy as np
 from matplotlib.figure import Figure
 
 from quadx.viz._closed_loop import new_figure
@@ -25,7 +24,8 @@ def prediction_model_figure(
 ) -> Figure:
     """Ground track (m) and tilt (deg) of each run, the flips marked.
 
-    A run whose tilt passes 90 deg (upside down) is marked there with a cross; the ground track
+    A run that ended flipped over (tilt past 90 deg: :func:`quadx.sim.vehicle_lost`) is marked at
+    its last state with a cross; the ground track
     is drawn within a margin around the reference's (that of the longest run), so a run that flew
     away does not squash it.
 
@@ -51,15 +51,15 @@ def prediction_model_figure(
     for i, (label, res) in enumerate(results.items()):
         color = f"C{i}"
         angle = tilt_deg(res.X)
-        flips = np.flatnonzero(angle > 90.0)
-        flip = f", flips at {res.t[flips[0]]:.2f} s" if flips.size else ""
+        flipped = bool(getattr(res, "diverged", False)) and "flipped over" in getattr(res, "message", "")
+        # the runner ends a run at the last state before the vehicle is lost, one sample earlier
+        flip = f", flips at {res.t[-1] + res.dt:.2f} s" if flipped else ""
         name = f"{label} (RMSE {res.metrics['rmse_m']:.3f} m{flip})"
         track.plot(res.X[:, 0], res.X[:, 1], color=color, lw=1.6, label=name)
         tilt.plot(res.t, angle, color=color, lw=1.6, label=name)
-        if flips.size:
-            k = flips[0]
-            track.plot(res.X[k, 0], res.X[k, 1], "x", color=color, ms=10, mew=2, label=f"{label}: upside down")
-            tilt.plot(res.t[k], angle[k], "x", color=color, ms=10, mew=2, label=f"{label}: upside down")
+        if flipped:
+            track.plot(res.X[-1, 0], res.X[-1, 1], "x", color=color, ms=10, mew=2, label=f"{label}: upside down")
+            tilt.plot(res.t[-1], angle[-1], "x", color=color, ms=10, mew=2, label=f"{label}: upside down")
     tilt.axhline(90.0, color="k", ls=":", lw=1)
     track.set(xlabel="x [m]", ylabel="y [m]", title="ground track")
     track.set_aspect("equal", adjustable="box")
