@@ -213,6 +213,10 @@ def test_bad_arguments(tmp_path, crazyflie):
         generate(tmp_path, crazyflie, what=("model", "ipopt"))
     with pytest.raises(ParameterError, match="dt"):
         generate(tmp_path, crazyflie, dt=0.0)
+    with pytest.raises(ParameterError, match=r"seed model \(12 states\) only.*params.seed\(\)"):
+        generate(tmp_path, crazyflie.full(), what=("model",))
+    assert not list(tmp_path.iterdir())  # refused before writing anything
+    generate(tmp_path, crazyflie.full().seed(), what=("model",))  # the same vehicle's seed model
 
 
 def test_cli_json(tmp_path, capsys):

@@ -384,12 +384,17 @@ def generate(
     ------
     ParameterError
         Missing ``out_dir``, unknown part or target, a part the target or precision does not
-        have, bad ``dt``.
+        have, bad ``dt``, params with physical terms on (the export is of the seed model).
     """
 
     params = QuadParams.preset("crazyflie") if params is None else params
     if not isinstance(params, QuadParams):
         raise ParameterError(f"params must be a QuadParams, got {type(params).__name__}")
+    if params.has_physical_terms:
+        raise ParameterError(
+            "the C export generates the seed model (12 states) only, but params has physical terms on "
+            "(motor lag or drag): pass params.seed() for the seed model of the same vehicle"
+        )
     dt = float(dt)
     if not (math.isfinite(dt) and dt > 0):
         raise ParameterError(f"dt must be a positive finite step in s, got {dt!r}")
