@@ -45,13 +45,18 @@ DEBIAN_PACKAGES = "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 #: QEMU (two runs give the same counts, checked below); the 10 % tolerance absorbs another GCC
 #: or newlib release choosing other instructions, while a change of the generated code's
 #: structure (e.g. a double operation, a library call more) moves the count by far more.
-PINNED = {"lqr": (530, 530), "rk4": (1595, 1649), "linear_mpc": (17458, 17464)}
+PINNED = {"lqr": (530, 530), "rk4": (1595, 1649), "linear_mpc": (17458, 17464), "rti": (976107, 976470)}
 PIN_TOLERANCE = 0.10
 #: The issue's bars, instructions per step (the linear MPC's: 500 Hz at 168 MHz).
-BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000}
+BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000, "rti": 1_680_000}
 #: The host double-precision closed loops' RMSE on task B, m: the LQR law (docs/codegen.md) and
 #: the linear MPC on the same dual active set in double.
-HOST_RMSE = {"lqr": 0.41716727555547023, "rk4": 0.41716727555547023, "linear_mpc": 0.08071372516500287}
+HOST_RMSE = {
+    "lqr": 0.41716727555547023,
+    "rk4": 0.41716727555547023,
+    "linear_mpc": 0.08071372516500287,
+    "rti": 0.07127558340091655,  # quadx.mpc.RTI (HPIPM); tests/test_mcu_rti.py checks the RTI further
+}
 
 
 def require_toolchain(missing: list[str], in_ci: bool) -> None:
@@ -86,7 +91,7 @@ def test_contract_json(mcu):
     out, code, report = mcu
     assert code == 0 and report["verified"] is True
     assert report["target"] == "stm32f405" and report["precision"] == "single"
-    assert set(report["parts"]) == {"lqr", "rk4", "linear_mpc"}
+    assert set(report["parts"]) == {"lqr", "rk4", "linear_mpc", "rti"}
     assert report["files"] and report["compiled"] is True  # the host contract's keys too
     diffs = [p["max_position_diff_vs_host_m"] for p in report["parts"].values()]
     assert report["closed_loop_max_position_diff_m"] == max(diffs)
@@ -121,13 +126,15 @@ def test_float32_closed_loop_matches_host_double(mcu):
         assert part["host_rmse_m"] == pytest.approx(HOST_RMSE[name], abs=1e-9)
         assert abs(part["closed_loop_rmse_m"] / part["host_rmse_m"] - 1) <= 0.05
         assert abs(part["closed_loop_rmse_m"] - part["host_rmse_m"]) <= 1e-5  # measured 2e-7 m
-        assert part["max_position_diff_vs_host_m"] <= 1e-4  # measured 1.1e-6 m (LQR), 9.2e-7 m (linear MPC)
+        assert (
+            part["max_position_diff_vs_host_m"] <= 1e-4
+        )  # measured 1.1e-6 m (LQR), 9.2e-7 m (linear MPC), 5.3e-5 m (RTI)
 
 
 def test_double_precision_on_the_chip_is_the_host_loop(tmp_path):
     """In double (soft-float) the chip flies the host's loop to rounding: the harness adds no difference."""
     require_toolchain(MISSING, os.environ.get("CI") == "true")
-    exp = generate(tmp_path, target="stm32f405", precision="double")
+    exp = generate(tmp_path, target="stm32f405", precision="double", what=["model", "lqr", "linear-mpc", "example"])
     assert "typedef double quadx_real;" in (tmp_path / "quadx.h").read_text()
     parts = verify_mcu(exp, build_mcu(exp))["parts"]
     for part in parts.values():
@@ -157,7 +164,7 @@ def test_images_fit_the_chip(mcu):
         assert part["flash_bytes"] <= 1024 * 1024
         assert part["ram_bytes"] <= 192 * 1024
         assert part["checks"]["fits_flash"] and part["checks"]["fits_ram"]
-        if name != "linear_mpc":
+        if name in ("lqr", "rk4"):
             # the export's own code: the RK4 step, the LQR law, the wrappers (measured 4.3 KB); no static RAM
             assert 0 < part["export_flash_bytes"] <= 8 * 1024 and part["export_ram_bytes"] == 0
     lmpc = report["parts"]["linear_mpc"]

@@ -56,11 +56,12 @@ from quadx.codegen._real import (
     real_type,
 )
 from quadx.codegen._rti_c import RTIStep, build_rti_step, hpipm_link_folder, patch_hpipm_source
+from quadx.codegen._rti_mcu import RTIMcu, build_rti_mcu, rti_mcu_c
 from quadx.codegen._step import step_c
 from quadx.codegen._templates import c_array, fill_template, read_template
 from quadx.errors import ParameterError
 from quadx.linearize import LQRController, design_lqr
-from quadx.mpc import LinearMPC
+from quadx.mpc import LinearMPC, RTISettings
 from quadx.names import NP, NU, NX, PARAM_NAMES
 from quadx.params import QuadParams
 from quadx.tasks import TASK_B
@@ -100,6 +101,9 @@ class Export:
         The NMPC step (``quadx_cg_nmpc_step``).
     rti : RTIStep or None
         The RTI step (``quadx_cg_rti_step``; its C links HPIPM and BLASFEO).
+    rti_mcu : RTIMcu or None
+        The RTI of target ``stm32f405`` (``quadx_rti_step`` on :mod:`quadx.qp`'s Riccati active
+        set, ``quadx_lq.c`` in :attr:`qp_files`; no HPIPM).
     linear_mpc : LinearMPC or None
         The Python twin of ``quadx_linear_mpc_step`` (OSQP generated its solver into ``osqp/``).
     osqp_files : list of pathlib.Path
@@ -128,6 +132,7 @@ class Export:
     lqr_function: ca.Function | None = None
     nmpc: NMPCStep | None = None
     rti: RTIStep | None = None
+    rti_mcu: RTIMcu | None = None
     linear_mpc: LinearMPC | None = None
     osqp_files: list[Path] = field(default_factory=list)
     qp_files: list[Path] = field(default_factory=list)
@@ -149,7 +154,9 @@ class Export:
             out["nmpc"] = [self.nmpc.function]
         if self.rti is not None:
             out["rti"] = [self.rti.function]
-        if self.linear_mpc is not None and not self.qp_files:
+        if self.rti_mcu is not None:
+            out["rti"] = [self.rti_mcu.interval]
+        if self.linear_mpc is not None and self.target != "stm32f405":
             out["linear_mpc"] = linear_mpc_functions(self.linear_mpc)
         return out
 
@@ -222,8 +229,11 @@ def reference_function() -> ExportedFunction:
 def _part_c(exp: Export) -> list[tuple[str, str]]:
     """(header, source) of each controller part with state: the generated steps, the linear MPC."""
     parts = [step_c(step) for step in (exp.nmpc, exp.rti) if step is not None]
+    if exp.rti_mcu is not None:
+        parts.append(rti_mcu_c(exp.rti_mcu, exp.precision))
     if exp.linear_mpc is not None:
-        parts.append(linear_mpc_qp_c(exp.linear_mpc.settings.N) if exp.qp_files else linear_mpc_c(exp.linear_mpc))
+        on_qp = exp.target == "stm32f405"
+        parts.append(linear_mpc_qp_c(exp.linear_mpc.settings.N) if on_qp else linear_mpc_c(exp.linear_mpc))
     return parts
 
 
@@ -416,7 +426,7 @@ def generate(
             f"parts {beyond} are not available for target {target!r} in {precision} precision "
             f"(available: {list(allowed)})"
         )
-    if "rti" in parts and hpipm is None:
+    if "rti" in parts and hpipm is None and target == "host":
         raise ParameterError("the rti part links HPIPM and BLASFEO, not found in the CasADi package")
     parts = tuple(p for p in PARTS if p in parts or p == "model")
     out = _prepare(out_dir)
@@ -438,7 +448,13 @@ def generate(
         if nmpc_settings is None:
             nmpc_settings = TASK_B.nmpc_settings(dt)
         exp.nmpc = build_nmpc_step(params, nmpc_settings)
-    if "rti" in parts:
+    if "rti" in parts and target == "stm32f405":
+        problem = TASK_B.rti_settings(dt) if nmpc_settings is None else RTISettings(**nmpc_settings.shooting_fields())
+        exp.rti_mcu = build_rti_mcu(params, problem)
+        lq_files = list(exp.rti_mcu.source(precision).write(out))
+        exp.qp_files += lq_files
+        exp.files += lq_files
+    elif "rti" in parts:
         exp.rti = build_rti_step(params, TASK_B.nmpc_settings(dt) if nmpc_settings is None else nmpc_settings)
     if "linear-mpc" in parts and target == "stm32f405":
         from quadx.mpc import linear_mpc_problem
@@ -447,8 +463,9 @@ def generate(
         settings = replace(linear_mpc_settings(dt), qp_solver="das", qp_precision="double")
         exp.linear_mpc = linear_mpc_controller(params, settings)  # the twin: the same solver in double
         source = generate_c(linear_mpc_problem(params, settings, exp.linear_mpc.qp), precision=precision)
-        exp.qp_files = list(source.write(out))
-        exp.files += exp.qp_files
+        qp_files = list(source.write(out))
+        exp.qp_files += qp_files
+        exp.files += qp_files
     elif "linear-mpc" in parts:
         exp.linear_mpc = linear_mpc_controller(params, linear_mpc_settings(dt))
         exp.osqp_files = write_osqp(exp.linear_mpc, out / "osqp")

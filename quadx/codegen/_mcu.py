@@ -13,8 +13,8 @@ target="stm32f405")``, single precision by default) writes beside the C of the p
 ``cycles.c``, ``cycles.h``
     The SysTick instruction counter (instructions = ticks / 0.168 under QEMU ``-icount shift=0``).
 ``main.c``
-    The host example's closed loop (plant = generated RK4, LQR law or linear MPC, task B's
-    figure-eight), one image per part (:data:`MCU_IMAGES`), each timing one call per step.
+    The host example's closed loop (plant = generated RK4, LQR law, linear MPC or RTI NMPC, task
+    B's figure-eight), one image per part (:data:`MCU_IMAGES`), each timing one call per step.
 ``Makefile``
     ``make`` builds ``quadx_<part>.elf``; ``make run`` runs them under QEMU.
 """
@@ -45,12 +45,17 @@ __all__ = [
 TARGETS: tuple[str, ...] = ("host", "stm32f405")
 #: Each target's default precision.
 DEFAULT_PRECISION: dict[str, str] = {"host": "double", "stm32f405": "single"}
-#: The parts written for the ``stm32f405`` target (the linear MPC on :mod:`quadx.qp`'s solver).
-MCU_PARTS: tuple[str, ...] = ("model", "lqr", "linear-mpc", "example")
+#: The parts written for the ``stm32f405`` target (the linear MPC and the RTI on :mod:`quadx.qp`'s solvers).
+MCU_PARTS: tuple[str, ...] = ("model", "lqr", "rti", "linear-mpc", "example")
 #: The parts of a single-precision export on the host.
 SINGLE_PARTS: tuple[str, ...] = ("model", "lqr", "example")
 #: Image name -> the call each step of the closed loop times.
-MCU_IMAGES: dict[str, str] = {"lqr": "quadx_lqr", "rk4": "quadx_rk4_step", "linear_mpc": "quadx_linear_mpc_step"}
+MCU_IMAGES: dict[str, str] = {
+    "lqr": "quadx_lqr",
+    "rk4": "quadx_rk4_step",
+    "linear_mpc": "quadx_linear_mpc_step",
+    "rti": "quadx_rti_step",
+}
 #: The files of ``mcu/``, from ``templates/mcu/``.
 MCU_FILES: tuple[str, ...] = (
     "startup.s",
@@ -68,7 +73,7 @@ def mcu_images(exp: Export) -> tuple[str, ...]:
     """The images the export's ``mcu/`` builds.
 
     ``lqr`` and ``rk4`` with the LQR law (the loop's controller), ``linear_mpc`` with the
-    linear MPC.
+    linear MPC, ``rti`` with the RTI NMPC.
 
     Parameters
     ----------
@@ -78,7 +83,8 @@ def mcu_images(exp: Export) -> tuple[str, ...]:
     if exp.target != "stm32f405" or "example" not in exp.parts:
         return ()
     names = ("lqr", "rk4") if exp.lqr is not None else ()
-    return names + (("linear_mpc",) if exp.qp_files else ())
+    names += ("linear_mpc",) if exp.linear_mpc is not None else ()
+    return names + (("rti",) if exp.rti_mcu is not None else ())
 
 
 def linear_mpc_qp_c(N: int) -> tuple[str, str]:

@@ -9,8 +9,9 @@ It prints the host example's CSV, the instructions of each timed call, its stack
 The comparison (:func:`verify_mcu`): the image's closed loop (single precision on the chip)
 against :func:`quadx.sim.run_closed_loop` with the same controller's Python twin in double
 precision (the LQR law, whose host C computes the same to the last bit; the linear MPC on the
-same dual active-set solver built in double): the largest position difference, m, and the
-position RMSE on benchmark task B's figure-eight of each.
+same dual active-set solver built in double; the RTI NMPC as :class:`quadx.mpc.RTI`, whose QP
+HPIPM solves): the largest position difference, m, and the position RMSE on benchmark task B's
+figure-eight of each.
 
 Instructions are a lower bound on the chip's cycles: a Cortex-M4 needs at least one cycle per
 instruction (loads, multiply-accumulates, divisions, branches and flash wait states take more),
@@ -84,6 +85,9 @@ class McuRun:
         included).
     calibration_ticks : int
         SysTick ticks of the 300,000-instruction loop (:data:`CALIBRATION_TICKS` expected).
+    qp : dict
+        The RTI image's QP line: ``capped_steps`` (steps whose QP hit the cap on Riccati
+        passes) and ``cap_passes``; empty for the other images.
     output : str
         Everything the image printed.
     """
@@ -93,6 +97,7 @@ class McuRun:
     instructions: np.ndarray
     stack_peak_bytes: int
     calibration_ticks: int
+    qp: dict[str, int] = field(default_factory=dict)
     output: str = field(repr=False, default="")
 
 
@@ -119,12 +124,14 @@ def run_image(elf: Path, *, timeout_s: float = 300.0) -> McuRun:
         raise QuadxError(f"{elf.name} did not finish within {timeout_s:g} s under QEMU") from exc
     rows = [ln for ln in proc.stdout.splitlines() if ln and not ln.startswith(("#", "t,"))]
     data = np.genfromtxt(io.StringIO("\n".join(rows)), delimiter=",", ndmin=2) if rows else np.zeros((0, 20))
-    instructions, summary = None, {}
+    instructions, summary, qp = None, {}, {}
     for line in proc.stdout.splitlines():
         if line.startswith("# instructions:"):
             instructions = np.array([int(v) for v in line.split(":", 1)[1].split()], dtype=np.int64)
         elif line.startswith("# summary:"):
             summary = dict(item.split("=", 1) for item in line.split(":", 1)[1].split() if "=" in item)
+        elif line.startswith("# qp:"):
+            qp = {k: int(v) for k, v in (item.split("=", 1) for item in line.split(":", 1)[1].split() if "=" in item)}
     if proc.returncode == 0 and (instructions is None or not summary):
         raise QuadxError(f"{elf.name} printed no instruction or summary line:\n{proc.stdout[-2000:]}")
     return McuRun(
@@ -133,6 +140,7 @@ def run_image(elf: Path, *, timeout_s: float = 300.0) -> McuRun:
         instructions=instructions if instructions is not None else np.zeros(0, dtype=np.int64),
         stack_peak_bytes=int(summary.get("stack_peak_bytes", 0)),
         calibration_ticks=int(summary.get("calibration_ticks", 0)),
+        qp=qp,
         output=proc.stdout + proc.stderr,
     )
 
@@ -176,10 +184,10 @@ def verify_mcu(exp: Export, built: McuBuild, *, timeout_s: float = 300.0) -> dic
     for name, image in built.images.items():
         run = run_image(image.elf, timeout_s=timeout_s)
         steps = len(run.instructions)
-        controller = "linear_mpc" if name == "linear_mpc" else "lqr"  # the rk4 image flies the LQR law
+        controller = name if name in ("linear_mpc", "rti") else "lqr"  # the rk4 image flies the LQR law
         if (controller, steps) not in hosts:
-            twin = exp.linear_mpc if controller == "linear_mpc" else exp.lqr
-            hosts[controller, steps] = _python_loop(exp, twin, steps)
+            twins = {"linear_mpc": lambda: exp.linear_mpc, "rti": lambda: exp.rti_mcu.twin(), "lqr": lambda: exp.lqr}
+            hosts[controller, steps] = _python_loop(exp, twins[controller](), steps)
         host = hosts[controller, steps]
         n = min(len(run.data), len(host.X))
         X = run.data[:n, 1 : 1 + NX] if n else np.zeros((0, NX))
@@ -224,4 +232,7 @@ def verify_mcu(exp: Export, built: McuBuild, *, timeout_s: float = 300.0) -> dic
             "max_position_diff_vs_host_m": diff,
             "checks": checks,
         }
+        if run.qp:
+            parts[name]["qp_capped_steps"] = run.qp.get("capped_steps", 0)
+            parts[name]["qp_cap_passes"] = run.qp.get("cap_passes", 0)
     return {"verified": ok, "parts": parts}

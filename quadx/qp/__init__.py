@@ -10,27 +10,41 @@ through the compile cache and calls it with ctypes.
 The solution is exact (to rounding) whenever the status is ``"solved"``; the inputs always lie
 within their bounds. What it ignores: state constraints (the tilt box) and time-varying input
 references (the cost measures the inputs from one fixed offset, the hover speed).
+
+For the real-time iteration's QP, whose dynamics change at every step (A_k, B_k, b_k along the
+plan), :class:`LQProblem` and :func:`generate_lq_c`: a primal active set on the input bounds
+whose every iteration is one Riccati recursion computed online (the inputs of the working set
+fixed at their bounds, the multipliers from the costates), static memory, the same C for the
+host (:class:`RiccatiActiveSetSolver`) and the MCU.
 """
 
 from quadx.qp._build import HOST_FLAGS, STRICT_FLAGS, build_library
 from quadx.qp._condense import CondensedQP, condense
 from quadx.qp._generate import QPSource, generate_c
+from quadx.qp._lq import LQProblem, LQSource, generate_lq_c
+from quadx.qp._lq_solver import LQ_STATUS_NAMES, LQSolution, RiccatiActiveSetSolver
 from quadx.qp._problem import MPCProblem
 from quadx.qp._riccati import RiccatiGains, riccati_gains
 from quadx.qp._solver import STATUS_NAMES, DualActiveSetSolver, QPSolution
 
 __all__ = [
     "HOST_FLAGS",
+    "LQ_STATUS_NAMES",
     "STATUS_NAMES",
     "STRICT_FLAGS",
     "CondensedQP",
     "DualActiveSetSolver",
+    "LQProblem",
+    "LQSolution",
+    "LQSource",
     "MPCProblem",
     "QPSolution",
     "QPSource",
+    "RiccatiActiveSetSolver",
     "RiccatiGains",
     "build_library",
     "condense",
     "generate_c",
+    "generate_lq_c",
     "riccati_gains",
 ]

@@ -41,6 +41,10 @@ build/quadx.o: ../quadx.c ../quadx.h ../quadx_math.h | build
 build/quadx_qp.o: ../quadx_qp.c ../quadx_qp.h | build
 	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
 
+# the RTI's QP solver (quadx.qp's generated Riccati active set), when exported
+build/quadx_lq.o: ../quadx_lq.c ../quadx_lq.h | build
+	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
+
 build/cycles.o: cycles.c cycles.h | build
 	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
 

@@ -11,7 +11,9 @@
  *
  * One image per part, by the macro the Makefile sets: QUADX_MCU_PART_lqr times the controller
  * step quadx_lqr, QUADX_MCU_PART_rk4 the plant step quadx_rk4_step, QUADX_MCU_PART_linear_mpc
- * the linear MPC's step quadx_linear_mpc_step (its controller). Instructions come from
+ * the linear MPC's step quadx_linear_mpc_step, QUADX_MCU_PART_rti the RTI NMPC's step quadx_rti_step
+ * (each its image's controller; the RTI's summary adds the steps whose QP hit its cap on Riccati
+ * passes, and a warning line when there are any). Instructions come from
  * the SysTick under QEMU -icount shift=0 (cycles.h); the stack of the timed call is measured by
  * painting the 4 KB below the caller's stack pointer before each call.
  */
@@ -30,8 +32,10 @@
 #define QUADX_MCU_PART "rk4"
 #elif defined(QUADX_MCU_PART_linear_mpc)
 #define QUADX_MCU_PART "linear_mpc"
+#elif defined(QUADX_MCU_PART_rti)
+#define QUADX_MCU_PART "rti"
 #else
-#error "define QUADX_MCU_PART_lqr, QUADX_MCU_PART_rk4 or QUADX_MCU_PART_linear_mpc"
+#error "define QUADX_MCU_PART_lqr, QUADX_MCU_PART_rk4, QUADX_MCU_PART_linear_mpc or QUADX_MCU_PART_rti"
 #endif
 
 #define PAINT 0xC5C5C5C5u
@@ -42,6 +46,9 @@ extern void initialise_monitor_handles(void);
 static uint32_t instructions[QUADX_MCU_STEPS];
 #if defined(QUADX_MCU_PART_linear_mpc)
 static quadx_real horizon[QUADX_NX * (QUADX_LINEAR_MPC_N + 1)];
+#elif defined(QUADX_MCU_PART_rti)
+static quadx_real horizon[QUADX_NX * (QUADX_RTI_N + 1)];
+static quadx_rti rti;
 #endif
 
 /* Exit through semihosting SYS_EXIT with reason ADP_Stopped_RunTimeErrorUnknown. */
@@ -94,6 +101,9 @@ int main(void) {
 #if defined(QUADX_MCU_PART_linear_mpc)
     int j;
     if (quadx_linear_mpc_reset() != 0) fail("quadx_linear_mpc_reset", 0);
+#elif defined(QUADX_MCU_PART_rti)
+    int j;
+    if (quadx_rti_init(&rti) != 0) fail("quadx_rti_init", 0);
 #endif
     initialise_monitor_handles();
     cyc_init();
@@ -130,6 +140,15 @@ int main(void) {
         t1 = cyc_ticks();
         used = painted_used(sp);
         if (flag != 0) fail("quadx_linear_mpc_step", k);
+#elif defined(QUADX_MCU_PART_rti)
+        for (j = 0; j <= QUADX_RTI_N; ++j)
+            quadx_figure8_reference(t + QUADX_DT * (quadx_real)j, horizon + QUADX_NX * j);
+        paint(sp);
+        t0 = cyc_ticks();
+        flag = quadx_rti_step(&rti, x, horizon, u);
+        t1 = cyc_ticks();
+        used = painted_used(sp);
+        if (flag != 0) fail("quadx_rti_step", k);
 #else
         flag = quadx_lqr(x, x_ref, u);
         if (flag != 0) fail("quadx_lqr", k);
@@ -156,5 +175,9 @@ int main(void) {
     printf("\n# summary: part=%s steps=%d stack_peak_bytes=%lu calibration_ticks=%lu"
            " (300000 instructions: 50400 expected)\n",
            QUADX_MCU_PART, QUADX_MCU_STEPS, (unsigned long)stack_peak, (unsigned long)calibration);
+#if defined(QUADX_MCU_PART_rti)
+    printf("# qp: capped_steps=%ld cap_passes=%d\n", rti.capped, QUADX_LQ_MAXIT);
+    if (rti.capped > 0) printf("# warning: the RTI's QP hit its cap of %d Riccati passes at %ld steps\n", QUADX_LQ_MAXIT, rti.capped);
+#endif
     return 0;
 }

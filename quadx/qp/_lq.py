@@ -1,0 +1,233 @@
+"""The time-varying LQ problem with input bounds (the RTI's QP), and its solver generated as C.
+
+The problem, with the dynamics given at every solve and the weights and bounds fixed::
+
+    min  sum_{k=0}^{N-1} 0.5 (x_k - x_ref,k)' Q (x_k - x_ref,k) + 0.5 v_k' R v_k
+         + 0.5 (x_N - x_ref,N)' Q_e (x_N - x_ref,N)
+    s.t. x_{k+1} = A_k x_k + B_k v_k + b_k,  x_0 given,  v_min <= v_k <= v_max
+
+It is the Gauss-Newton QP of a real-time iteration in its scaled variables (states x = state /
+D, inputs v = (omega - omega_h) / s). :func:`generate_lq_c` writes its exact solver as C99
+(``quadx_lq.h``, ``quadx_lq.c``): a primal active set on the input bounds whose every iteration
+is one Riccati recursion over the stages with the inputs of the working set fixed at their
+bounds (O(N (nx + nu)^2 nx) per pass), the bounds' multipliers from the costates, a cap on the
+passes. No heap, no stdio; one real type, float or double.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.qp._cformat import Precision, c_array, c_literal
+from quadx.qp._generate import QPSource, _template
+from quadx.qp._problem import _per_input, _weight
+
+__all__ = ["LQProblem", "LQSource", "generate_lq_c"]
+
+#: Primal tolerance (scaled units): an input beyond a bound by less is clipped, not blocked.
+_PTOL = {"single": 1e-6, "double": 1e-12}
+#: Dual tolerance: a bound's multiplier above minus this counts as non-negative.
+_DTOL = {"single": 1e-5, "double": 1e-12}
+
+
+@dataclass(frozen=True, eq=False)
+class LQProblem:
+    """A time-varying LQ problem's fixed part, checked.
+
+    Weights, horizon and input bounds; the dynamics come with each solve.
+
+    Parameters
+    ----------
+    Q : float or array_like
+        Stage state weight on (x_k - x_ref,k), k = 1 .. N-1 (k = 0 is a constant): scalar, (nx,)
+        diagonal or (nx, nx), positive semi-definite.
+    R : float or array_like
+        Stage input weight: scalar, (nu,) or (nu, nu), positive definite.
+    Q_e : float or array_like
+        Terminal state weight, as ``Q``.
+    N : int
+        Horizon, stages.
+    v_min, v_max : float or array_like, shape (nu,)
+        Input bounds, ``v_min < v_max``.
+    nx, nu : int
+        Numbers of states and of inputs per stage.
+
+    Raises
+    ------
+    ParameterError
+        A field of the wrong shape, non-finite, a weight not symmetric or not (semi-)definite,
+        empty bounds, a non-positive size; the message names the field.
+    """
+
+    Q: Any
+    R: Any
+    Q_e: Any
+    N: int
+    v_min: Any
+    v_max: Any
+    nx: int = 12
+    nu: int = 4
+
+    def __post_init__(self) -> None:
+        for name in ("N", "nx", "nu"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+                raise ParameterError(f"LQProblem.{name} must be a positive integer, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        try:  # the checks of MPCProblem's fields, named for this class
+            object.__setattr__(self, "Q", _weight(self.Q, self.nx, "Q", definite=False))
+            object.__setattr__(self, "Q_e", _weight(self.Q_e, self.nx, "Q_e", definite=False))
+            object.__setattr__(self, "R", _weight(self.R, self.nu, "R", definite=True))
+            for name in ("v_min", "v_max"):
+                object.__setattr__(self, name, _per_input(getattr(self, name), self.nu, name))
+        except ParameterError as exc:
+            raise ParameterError(str(exc).replace("MPCProblem.", "LQProblem.")) from None
+        if not (self.v_min < self.v_max).all():
+            bad = int(np.argmin(self.v_max - self.v_min))
+            raise ParameterError(
+                f"LQProblem.v_min must be below v_max for every input: input {bad} has "
+                f"[{self.v_min[bad]:g}, {self.v_max[bad]:g}]"
+            )
+
+    @property
+    def nz(self) -> int:
+        """States plus inputs of one stage."""
+        return self.nx + self.nu
+
+    @property
+    def nv(self) -> int:
+        """Number of inputs over the horizon, N nu."""
+        return self.N * self.nu
+
+    def check_data(self, AB: Any, b: Any, x0: Any, X_ref: Any) -> tuple[np.ndarray, ...]:
+        """The dynamics, state and reference as float arrays, checked.
+
+        Parameters
+        ----------
+        AB : array_like, shape (N, nx, nx + nu)
+            Per stage the matrix [A_k B_k].
+        b : array_like, shape (N, nx)
+            The offsets b_k.
+        x0 : array_like, shape (nx,)
+            Initial state.
+        X_ref : array_like, shape (N + 1, nx)
+            State reference x_ref,0 .. x_ref,N.
+
+        Raises
+        ------
+        ParameterError
+            A wrong shape, named.
+        """
+        shapes = {
+            "AB": (self.N, self.nx, self.nz),
+            "b": (self.N, self.nx),
+            "x0": (self.nx,),
+            "X_ref": (self.N + 1, self.nx),
+        }
+        out = []
+        for (name, shape), value in zip(shapes.items(), (AB, b, x0, X_ref), strict=True):
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != shape:
+                raise ParameterError(f"{name} must have shape {shape}, got {arr.shape}")
+            out.append(arr)
+        return tuple(out)
+
+
+@dataclass(frozen=True)
+class LQSource(QPSource):
+    """The generated LQ solver's header and source text.
+
+    ``quadx_lq.h`` and ``quadx_lq.c``.
+
+    Attributes
+    ----------
+    header : str
+        ``quadx_lq.h``.
+    source : str
+        ``quadx_lq.c``.
+    precision : {"single", "double"}
+        The real type.
+    max_changes : int
+        The default cap on Riccati passes (``QUADX_LQ_MAXIT``).
+    """
+
+    def write(self, directory: str | Path) -> tuple[Path, Path]:
+        """Write ``quadx_lq.h`` and ``quadx_lq.c`` into ``directory``.
+
+        The directory is created; returns their paths.
+
+        Parameters
+        ----------
+        directory : str or pathlib.Path
+            Output folder.
+        """
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        h, c = out / "quadx_lq.h", out / "quadx_lq.c"
+        h.write_text(self.header)
+        c.write_text(self.source)
+        return h, c
+
+
+def generate_lq_c(problem: LQProblem, *, precision: Precision = "single", max_passes: int | None = None) -> LQSource:
+    """Generate the Riccati active-set solver of ``problem`` as C99.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Weights, horizon and bounds (compiled in as constants of the real type).
+    precision : {"single", "double"}
+        The real type ``quadx_real`` of every number in the build.
+    max_passes : int, optional
+        Default cap on Riccati passes per solve (``QUADX_LQ_MAXIT``, which a ``-D`` flag
+        overrides); a solve that hits it returns ``QUADX_LQ_CAPPED`` with a feasible point.
+        Default ``3 N nu``.
+
+    Returns
+    -------
+    LQSource
+
+    Raises
+    ------
+    ParameterError
+        An unknown precision or a cap below 1.
+    """
+    if precision not in ("single", "double"):
+        raise ParameterError(f"precision must be 'single' or 'double', got {precision!r}")
+    if max_passes is None:
+        max_passes = 3 * problem.nv
+    if isinstance(max_passes, bool) or not isinstance(max_passes, (int, np.integer)) or max_passes < 1:
+        raise ParameterError(f"max_passes must be a positive integer, got {max_passes!r}")
+    p = problem
+    data = [
+        c_array("QQ", p.Q, precision),
+        c_array("QE", p.Q_e, precision),
+        c_array("RR", p.R, precision),
+        c_array("VLO", p.v_min, precision),
+        c_array("VHI", p.v_max, precision),
+    ]
+    names = {
+        "PREFIX": "quadx_lq",
+        "MACRO": "QUADX_LQ",
+        "GUARD": "QUADX_LQ_H",
+        "REAL": "float" if precision == "single" else "double",
+        "IS_DOUBLE": "1" if precision == "double" else "0",
+        "NX": str(p.nx),
+        "NU": str(p.nu),
+        "N": str(p.N),
+        "NV": str(p.nv),
+    }
+    header = _template("quadx_lq.h").substitute(names, MAXIT=str(int(max_passes)))
+    source = _template("quadx_lq.c").substitute(
+        names,
+        PTOL=c_literal(_PTOL[precision], precision),
+        DTOL=c_literal(_DTOL[precision], precision),
+        SQRT="sqrtf" if precision == "single" else "sqrt",
+        DATA="\n".join(data),
+    )
+    return LQSource(header=header, source=source, precision=precision, max_changes=int(max_passes))

@@ -1,0 +1,189 @@
+"""The host binding of the LQ solver: compiled, loaded with ctypes, called on numpy buffers.
+
+The buffers (dynamics, offsets, state, reference window, guess, outputs and the solver's memory)
+are allocated once per :class:`RiccatiActiveSetSolver`; a solve copies its inputs into them
+(converting to the build's real type), calls C and returns float64 copies of the outputs.
+"""
+
+from __future__ import annotations
+
+import ctypes
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from quadx.qp._build import HOST_FLAGS, build_library
+from quadx.qp._cformat import Precision
+from quadx.qp._lq import LQProblem, LQSource, generate_lq_c
+
+__all__ = ["LQ_STATUS_NAMES", "LQSolution", "RiccatiActiveSetSolver"]
+
+#: The C return codes by value.
+LQ_STATUS_NAMES: dict[int, str] = {0: "solved", 1: "max_passes", 2: "nonfinite", 3: "singular"}
+
+
+class LQSolution(NamedTuple):
+    """One solve's result.
+
+    Parameters
+    ----------
+    v : numpy.ndarray, shape (N, nu)
+        The inputs v_0 .. v_{N-1} (float64), within [v_min, v_max].
+    x : numpy.ndarray, shape (N + 1, nx)
+        The states they give, x_0 .. x_N.
+    status : str
+        ``"solved"`` (the exact minimiser), ``"max_passes"`` (the cap was hit: feasible, not
+        optimal), ``"nonfinite"`` or ``"singular"``.
+    passes : int
+        Riccati recursions.
+    changes : int
+        Active-set changes (bounds added plus bounds removed).
+    n_active : int
+        Inputs held at a bound at the returned point.
+    """
+
+    v: np.ndarray
+    x: np.ndarray
+    status: str
+    passes: int
+    changes: int
+    n_active: int
+
+    @property
+    def solved(self) -> bool:
+        """Whether ``v`` is the exact minimiser."""
+        return self.status == "solved"
+
+
+class _Info(ctypes.Structure):
+    _fields_ = [("passes", ctypes.c_int), ("changes", ctypes.c_int), ("n_active", ctypes.c_int)]
+
+
+class RiccatiActiveSetSolver:
+    """The exact Riccati active-set LQ solver, compiled for this host.
+
+    It solves an :class:`LQProblem` for the dynamics given at each call.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        Weights, horizon, bounds.
+    precision : {"double", "single"}
+        The real type of the build.
+    max_passes : int, optional
+        Cap on Riccati passes per solve (default ``3 N nu``).
+    directory : pathlib.Path, optional
+        Cache folder of the library; default the compile cache's.
+
+    Attributes
+    ----------
+    source : LQSource
+        The generated C.
+    library : pathlib.Path
+        The compiled library.
+
+    Raises
+    ------
+    CompileError
+        No C compiler, or it failed.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> prob = LQProblem(Q=1.0, R=1.0, Q_e=1.0, N=3, v_min=-0.5, v_max=0.5, nx=1, nu=1)
+    >>> AB, b = np.ones((3, 1, 2)), np.zeros((3, 1))
+    >>> sol = RiccatiActiveSetSolver(prob).solve(AB, b, np.array([2.0]), np.zeros((4, 1)))
+    >>> sol.status, sol.passes, sol.v.ravel().round(12).tolist()
+    ('solved', 3, [-0.5, -0.5, -0.5])
+    """
+
+    def __init__(
+        self,
+        problem: LQProblem,
+        *,
+        precision: Precision = "double",
+        max_passes: int | None = None,
+        directory: Path | None = None,
+    ) -> None:
+        self.problem = problem
+        self.source: LQSource = generate_lq_c(problem, precision=precision, max_passes=max_passes)
+        self.library: Path = build_library(self.source, flags=HOST_FLAGS, directory=directory)
+        lib = ctypes.CDLL(str(self.library))
+        self._fn = lib.quadx_lq_solve
+        self._fn.restype = ctypes.c_int
+        self._fn.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int] + [ctypes.c_void_p] * 3
+        lib.quadx_lq_work_bytes.restype = ctypes.c_ulong
+        self._lib = lib
+        real = np.float32 if precision == "single" else np.float64
+        p = problem
+        self._AB = np.zeros((p.N, p.nz, p.nx), real)  # by columns: [A_k B_k]' in C order
+        self._b = np.zeros((p.N, p.nx), real)
+        self._x0 = np.zeros(p.nx, real)
+        self._xref = np.zeros((p.N + 1, p.nx), real)
+        self._guess = np.zeros((p.N, p.nu), real)
+        self._v = np.zeros((p.N, p.nu), real)
+        self._x = np.zeros((p.N + 1, p.nx), real)
+        self._work = np.zeros(int(lib.quadx_lq_work_bytes()) + 64, np.uint8)
+        work_ptr = self._work.ctypes.data
+        work_ptr += (-work_ptr) % 64
+        self._work_ptr = ctypes.c_void_p(work_ptr)
+        self._info = _Info()
+        self._real = real
+
+    def reset(self) -> None:
+        """Forget the previous working set.
+
+        The next warm start starts cold.
+        """
+        self._work[:] = 0
+
+    def solve(self, AB: Any, b: Any, x0: Any, X_ref: Any, *, v_guess: Any = None, warm: bool = False) -> LQSolution:
+        """The minimiser for one set of dynamics, state and reference.
+
+        Parameters
+        ----------
+        AB : array_like, shape (N, nx, nx + nu)
+            Per stage [A_k B_k].
+        b : array_like, shape (N, nx)
+            Offsets b_k.
+        x0 : array_like, shape (nx,)
+            Initial state.
+        X_ref : array_like, shape (N + 1, nx)
+            State reference (x_ref,0 does not enter the cost).
+        v_guess : array_like, shape (N, nu), optional
+            Where the active set starts (clipped to the bounds); default zero.
+        warm : bool
+            Start from the previous solve's working set shifted by one stage.
+
+        Returns
+        -------
+        LQSolution
+
+        Raises
+        ------
+        ParameterError
+            A wrong shape, named.
+        """
+        AB, b, x0, X_ref = self.problem.check_data(AB, b, x0, X_ref)
+        self._AB[:] = np.swapaxes(AB, 1, 2)
+        self._b[:], self._x0[:], self._xref[:] = b, x0, X_ref
+        guess = None
+        if v_guess is not None:
+            self._guess[:] = np.asarray(v_guess, dtype=float).reshape(self._guess.shape)
+            guess = self._guess.ctypes.data
+        code = self._fn(
+            self._work_ptr,
+            self._AB.ctypes.data,
+            self._b.ctypes.data,
+            self._x0.ctypes.data,
+            self._xref.ctypes.data,
+            guess,
+            int(bool(warm)),
+            self._v.ctypes.data,
+            self._x.ctypes.data,
+            ctypes.addressof(self._info),
+        )
+        i = self._info
+        v, x = self._v.astype(float), self._x.astype(float)
+        return LQSolution(v, x, LQ_STATUS_NAMES[code], i.passes, i.changes, i.n_active)
