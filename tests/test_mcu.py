@@ -45,7 +45,7 @@ DEBIAN_PACKAGES = "gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm"
 #: QEMU (two runs give the same counts, checked below); the 10 % tolerance absorbs another GCC
 #: or newlib release choosing other instructions, while a change of the generated code's
 #: structure (e.g. a double operation, a library call more) moves the count by far more.
-PINNED = {"lqr": (530, 530), "rk4": (1595, 1649), "linear_mpc": (17458, 17464), "rti": (976107, 976470)}
+PINNED = {"lqr": (530, 530), "rk4": (1595, 1649), "linear_mpc": (17458, 17464), "rti": (429304, 429720)}
 PIN_TOLERANCE = 0.10
 #: The issue's bars, instructions per step (the linear MPC's: 500 Hz at 168 MHz).
 BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000, "rti": 1_680_000}

@@ -62,7 +62,8 @@ class RTIMcu:
         ``quadx_cg_rti_interval(xs, v) -> (F, J)``: the scaled RK4 step of one interval and its
         Jacobian (12 x 16, dense).
     problem : LQProblem
-        The QP's weights and bounds in the scaled variables.
+        The QP's weights and bounds in the scaled variables, and the structural nonzeros of
+        the interval Jacobian (114 of 192 on the Crazyflie), which the solver's products skip.
     """
 
     params: QuadParams
@@ -117,7 +118,9 @@ def build_rti_mcu(params: QuadParams, settings: RTISettings) -> RTIMcu:
     ocp = build_shooting_nlp(params, NMPCSettings(**settings.shooting_fields(), block_derivatives=False), Q_e)
     xs, v = ca.SX.sym("xs", NX), ca.SX.sym("v", NU)
     F = ocp.shoot(xs, v)
-    J = ca.densify(ca.jacobian(F, ca.vertcat(xs, v)))
+    J = ca.jacobian(F, ca.vertcat(xs, v))
+    pattern = np.asarray(ca.DM(J.sparsity(), 1).full(), dtype=float) != 0  # the Jacobian's structural nonzeros
+    J = ca.densify(J)
     interval = ca.Function("quadx_cg_rti_interval", [xs, v], [F, J], ["xs", "v"], ["F", "J"])
     D, s = np.asarray(ocp.x_scale, dtype=float), float(ocp.u_scale)
     Q = np.asarray(settings.Q, dtype=float)
@@ -128,6 +131,7 @@ def build_rti_mcu(params: QuadParams, settings: RTISettings) -> RTIMcu:
         N=settings.N,
         v_min=ocp.lbw[NX : NX + NU],
         v_max=ocp.ubw[NX : NX + NU],
+        pattern=pattern,
     )
     return RTIMcu(params, settings, Q_e, ocp, interval, problem)
 

@@ -56,6 +56,10 @@ class LQProblem:
         Input bounds, ``v_min < v_max``.
     nx, nu : int
         Numbers of states and of inputs per stage.
+    pattern : array_like of bool, shape (nx, nx + nu), optional
+        Which entries of every stage's [A_k B_k] may be nonzero (structurally: the Jacobian's
+        sparsity); the generated products skip the others, which must be zero in the data.
+        Default dense.
 
     Raises
     ------
@@ -72,6 +76,7 @@ class LQProblem:
     v_max: Any
     nx: int = 12
     nu: int = 4
+    pattern: Any = None
 
     def __post_init__(self) -> None:
         for name in ("N", "nx", "nu"):
@@ -87,6 +92,13 @@ class LQProblem:
                 object.__setattr__(self, name, _per_input(getattr(self, name), self.nu, name))
         except ParameterError as exc:
             raise ParameterError(str(exc).replace("MPCProblem.", "LQProblem.")) from None
+        shape = (self.nx, self.nx + self.nu)
+        pattern = np.ones(shape, dtype=bool) if self.pattern is None else np.asarray(self.pattern)
+        if pattern.shape != shape or pattern.dtype != bool:
+            raise ParameterError(f"LQProblem.pattern must be a boolean array of shape {shape}")
+        pattern = pattern.copy()
+        pattern.setflags(write=False)
+        object.__setattr__(self, "pattern", pattern)
         if not (self.v_min < self.v_max).all():
             bad = int(np.argmin(self.v_max - self.v_min))
             raise ParameterError(
@@ -174,6 +186,39 @@ class LQSource(QPSource):
         return h, c
 
 
+def _terms(pairs: list[str]) -> str:
+    return " + ".join(pairs) if pairs else "0"
+
+
+def _straight_line(pattern: np.ndarray) -> dict[str, str]:
+    """The stage products of the C template as statements over the nonzeros of ``pattern``."""
+    nx, nz = pattern.shape
+    rows = [np.flatnonzero(pattern[:, j]) for j in range(nz)]  # nonzeros of column j of [A B]
+    stage = []
+    for i in range(nx):
+        terms = [f"M[{i + nx * j}] * x[{j}]" for j in range(nx) if pattern[i, j]]
+        terms += [f"M[{i + nx * j}] * v[{j - nx}]" for j in range(nx, nz) if pattern[i, j]]
+        stage.append(f"    xn[{i}] = bk[{i}]" + "".join(f" + {t}" for t in terms) + ";")
+    products = [
+        f"    PM[{i + nx * j}] = {_terms([f'P[{i * nx + m}] * M[{m + nx * j}]' for m in rows[j]])};"
+        for j in range(nz)
+        for i in range(nx)
+    ]
+    products += [
+        f"    H[{i * nz + j}] = {_terms([f'M[{m + nx * i}] * PM[{m + nx * j}]' for m in rows[i]])};"
+        for i in range(nz)
+        for j in range(i, nz)
+    ]
+    gradient = [f"    q[{j}] = {_terms([f'M[{m + nx * j}] * pb[{m}]' for m in rows[j]])};" for j in range(nz)]
+    return {
+        "STAGE": "\n".join(stage),
+        "PRODUCTS": "\n".join(products),
+        "GRADIENT": "\n".join(gradient),
+        "PATTERN_NNZ": str(int(pattern.sum())),
+        "PATTERN_SIZE": str(int(pattern.size)),
+    }
+
+
 def generate_lq_c(problem: LQProblem, *, precision: Precision = "single", max_passes: int | None = None) -> LQSource:
     """Generate the Riccati active-set solver of ``problem`` as C99.
 
@@ -229,5 +274,6 @@ def generate_lq_c(problem: LQProblem, *, precision: Precision = "single", max_pa
         DTOL=c_literal(_DTOL[precision], precision),
         SQRT="sqrtf" if precision == "single" else "sqrt",
         DATA="\n".join(data),
+        **_straight_line(p.pattern),
     )
     return LQSource(header=header, source=source, precision=precision, max_changes=int(max_passes))

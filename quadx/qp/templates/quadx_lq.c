@@ -41,19 +41,24 @@ static int all_finite(const quadx_real *a, int n)
     return 1;
 }
 
-/* xn = A x + B v + bk, [A B] = M by columns */
-static void stage(const quadx_real *M, const quadx_real *bk, const quadx_real *xk, const quadx_real *vk, quadx_real *xn)
+/* The products of one stage over the nonzeros of [A B] = M (by columns; pattern ${PATTERN_NNZ} of ${PATTERN_SIZE}),
+ * as straight-line code:
+ *   stage:    xn = A x + B v + bk
+ *   products: PM = P [A B] (by columns; P symmetric), H = [A B]' PM (upper triangle, H[i * NZ + j], i <= j)
+ *   gradient: q = [A B]' pb */
+static void stage(const quadx_real *M, const quadx_real *bk, const quadx_real *x, const quadx_real *v, quadx_real *xn)
 {
-    int i, j;
-    for (i = 0; i < NX; i++) xn[i] = bk[i];
-    for (j = 0; j < NX; j++) {
-        const quadx_real *col = M + NX * j, c = xk[j];
-        for (i = 0; i < NX; i++) xn[i] += col[i] * c;
-    }
-    for (j = 0; j < NU; j++) {
-        const quadx_real *col = M + NX * (NX + j), c = vk[j];
-        for (i = 0; i < NX; i++) xn[i] += col[i] * c;
-    }
+${STAGE}
+}
+
+static void products(const quadx_real *P, const quadx_real *M, quadx_real *PM, quadx_real *H)
+{
+${PRODUCTS}
+}
+
+static void gradient(const quadx_real *M, const quadx_real *pb, quadx_real *q)
+{
+${GRADIENT}
 }
 
 /* x_{k+1} = A_k x_k + B_k v_k + b_k from x_0 (in x[0 .. NX)) */
@@ -79,43 +84,22 @@ static int riccati(${PREFIX}_work *w, const quadx_real *AB, const quadx_real *b,
     for (k = NH - 1; k >= 0; k--) {
         const quadx_real *M = AB + k * NX * NZ, *bk = b + k * NX, *vck = w->vc + k * NU;
         const signed char *fx = w->fix + k * NU;
-        quadx_real pb[NX], q[NZ], S[NU * NU], G[NU * (NX + 1)], Sx[NU * NX];
+        quadx_real pb[NX], q[NZ], S[NU * NU], G[NU * (NX + 1)], Sx[NU * NX], H[NZ * NZ];
         quadx_real *Kk = w->K + k * NU * NX, *kk = w->kk + k * NU;
-        /* PM = P_{k+1} [A_k B_k] (by columns; P symmetric) */
-        for (j = 0; j < NZ; j++) {
-            const quadx_real *col = M + NX * j;
-            for (i = 0; i < NX; i++) {
-                const quadx_real *Pi = P + i * NX;
-                quadx_real s = 0;
-                for (l = 0; l < NX; l++) s += Pi[l] * col[l];
-                PM[i + NX * j] = s;
-            }
-        }
-        /* pb = P_{k+1} b_k + p_{k+1}; q = [A_k B_k]' pb */
+        /* PM = P_{k+1} [A_k B_k], H = [A_k B_k]' PM; pb = P_{k+1} b_k + p_{k+1}, q = [A_k B_k]' pb */
+        products(P, M, PM, H);
         for (i = 0; i < NX; i++) {
             const quadx_real *Pi = P + i * NX;
             quadx_real s = p[i];
             for (l = 0; l < NX; l++) s += Pi[l] * bk[l];
             pb[i] = s;
         }
-        for (j = 0; j < NZ; j++) {
-            const quadx_real *col = M + NX * j;
-            quadx_real s = 0;
-            for (l = 0; l < NX; l++) s += col[l] * pb[l];
-            q[j] = s;
-        }
+        gradient(M, pb, q);
         /* S = R + B' P B, Sx = B' P A, G = [Sx | q_v] */
         for (i = 0; i < NU; i++) {
-            const quadx_real *Bi = M + NX * (NX + i);
-            for (j = 0; j < NZ; j++) {
-                const quadx_real *Pj = PM + NX * j;
-                quadx_real s = 0;
-                for (l = 0; l < NX; l++) s += Bi[l] * Pj[l];
-                if (j < NX)
-                    Sx[i * NX + j] = G[i * (NX + 1) + j] = s;
-                else
-                    S[i * NU + (j - NX)] = RR[i * NU + (j - NX)] + s;
-            }
+            for (j = 0; j < NX; j++) Sx[i * NX + j] = G[i * (NX + 1) + j] = H[j * NZ + NX + i];
+            for (j = 0; j < NU; j++)
+                S[i * NU + j] = RR[i * NU + j] + (i <= j ? H[(NX + i) * NZ + NX + j] : H[(NX + j) * NZ + NX + i]);
             G[i * (NX + 1) + NX] = q[NX + i];
         }
         /* fixed inputs: their value moves to the free rows' right-hand side; their rows become identity */
@@ -166,11 +150,8 @@ static int riccati(${PREFIX}_work *w, const quadx_real *AB, const quadx_real *b,
         /* P_k = Q + A' P A - Sx' K (upper triangle, mirrored), p_k = -Q r_k + A' pb - Sx' kk */
         r = xref + k * NX;
         for (i = 0; i < NX; i++) {
-            const quadx_real *Ai = M + NX * i;
             for (j = i; j < NX; j++) {
-                const quadx_real *Pj = PM + NX * j;
-                quadx_real s = QQ[i * NX + j];
-                for (l = 0; l < NX; l++) s += Ai[l] * Pj[l];
+                quadx_real s = QQ[i * NX + j] + H[i * NZ + j];
                 for (l = 0; l < NU; l++) s -= Sx[l * NX + i] * Kk[l * NX + j];
                 P[i * NX + j] = s;
                 P[j * NX + i] = s;

@@ -41,9 +41,11 @@ build/quadx.o: ../quadx.c ../quadx.h ../quadx_math.h | build
 build/quadx_qp.o: ../quadx_qp.c ../quadx_qp.h | build
 	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
 
-# the RTI's QP solver (quadx.qp's generated Riccati active set), when exported
+# the RTI's QP solver (quadx.qp's generated Riccati active set), when exported; at LQ_OPT, whose
+# unrolled loops over the inputs and states take fewer instructions per step (docs/mcu.md)
+LQ_OPT ?= -O3
 build/quadx_lq.o: ../quadx_lq.c ../quadx_lq.h | build
-	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
+	$(CC) $(CFLAGS) $(LQ_OPT) $(WARNINGS) -c $< -o $@
 
 build/cycles.o: cycles.c cycles.h | build
 	$(CC) $(CFLAGS) $(WARNINGS) -c $< -o $@
