@@ -22,6 +22,7 @@ import scipy.linalg
 import scipy.optimize
 
 from quadx.codegen import build, build_mcu, find_compiler, generate, missing_tools, run_image, verify_mcu
+from quadx.codegen._build import BUILD_FLAGS
 from quadx.codegen._rti_mcu import build_rti_mcu
 from quadx.errors import ParameterError
 from quadx.mpc import RTISettings, build_rti_functions
@@ -288,7 +289,8 @@ def host_double(tmp_path_factory):
         pytest.skip("needs a C compiler")
     out = tmp_path_factory.mktemp("rti-host-double")
     exp = generate(out, target="stm32f405", precision="double", what=["model", "rti", "example"])
-    return exp, build(exp)
+    # the cap on Riccati passes lifted (the chip's 5 would cap the hard start's QPs): the exact QP
+    return exp, build(exp, flags=(*BUILD_FLAGS, "-DQUADX_LQ_MAXIT=240"))
 
 
 class CRTI:
@@ -376,7 +378,7 @@ def test_chip_image_flies_the_host_example_and_exits_0(chip):
     assert run.returncode == 0 and run.data.shape == (201, 20)
     assert "t,x,y,z,dx,dy,dz,phi,theta,psi,p,q,r,omega_1,omega_2,omega_3,omega_4,x_ref,y_ref,z_ref" in run.output
     assert np.all(np.isfinite(run.data[:-1])) and np.all(np.isnan(run.data[-1, 13:17]))
-    assert run.qp == {"capped_steps": 0, "cap_passes": 240} and "# warning" not in run.output
+    assert run.qp == {"capped_steps": 0, "cap_passes": 5} and "# warning" not in run.output
 
 
 def test_chip_closed_loop_matches_the_host_rti(chip):
@@ -414,6 +416,31 @@ def test_chip_rti_objects_use_no_double_heap_or_stdio(chip):
         assert not bad, (obj, bad)
     text = (exp.out_dir / "quadx_lq.c").read_text()
     assert "typedef float quadx_real;" in (exp.out_dir / "quadx_lq.h").read_text() and "sqrtf(" in text
+
+
+#: The disturbed start of :func:`disturbed_states` as the image's QUADX_MCU_X0.
+HARD_START = "0,0,1,3,-2,-2,0.5,-0.5,0,3,0,0"
+
+
+@pytest.mark.slow
+def test_chip_saturating_start_caps_the_qp_within_the_budget(chip):
+    """From a disturbed start the QPs saturate rotors: capped at 5 passes, flagged, within 100 Hz, recovered."""
+    exp, _, _ = chip
+    folder = exp.out_dir / "mcu"
+    opt = f"OPT=-O2 -ffp-contract=off -fno-math-errno -DQUADX_MCU_X0={HARD_START}"
+    subprocess.run(["make", "-C", str(folder), "-B", "quadx_rti.elf", opt], check=True, capture_output=True)
+    try:
+        run = run_image(folder / "quadx_rti.elf")
+    finally:  # the fixture's image again
+        subprocess.run(["make", "-C", str(folder), "-B", "quadx_rti.elf"], check=True, capture_output=True)
+    assert run.returncode == 0 and run.data.shape == (201, 20)
+    np.testing.assert_allclose(run.data[0, 1:13], disturbed_states(), rtol=1e-6)
+    assert run.qp["cap_passes"] == 5 and 1 <= run.qp["capped_steps"] <= 20  # measured 6
+    assert "# warning: the RTI's QP hit its cap of 5 Riccati passes" in run.output
+    assert run.instructions.max() <= BAR_RTI  # measured 1.61 M: the cap keeps the worst step within 100 Hz
+    p = TASK_B.params()
+    assert np.all(run.data[:-1, 13:17] >= p.omega_min) and np.all(run.data[:-1, 13:17] <= p.omega_max)
+    assert np.abs(run.data[-1, 1:4] - run.data[-1, 17:20]).max() <= 0.1  # back on the figure-eight
 
 
 def test_tilt_limit_is_refused_for_the_chip():

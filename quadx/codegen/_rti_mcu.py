@@ -41,7 +41,11 @@ from quadx.params import QuadParams
 from quadx.qp import LQProblem, LQSource, generate_lq_c
 from quadx.qp._cformat import c_array
 
-__all__ = ["RTIMcu", "build_rti_mcu", "rti_mcu_c"]
+__all__ = ["RTI_MAX_PASSES", "RTIMcu", "build_rti_mcu", "rti_mcu_c"]
+
+#: The cap on Riccati passes of the chip's QP: with the linearisation, five passes fit the 100 Hz
+#: budget at 168 MHz (docs/mcu.md).
+RTI_MAX_PASSES = 5
 
 
 @dataclass(frozen=True, eq=False)
@@ -78,15 +82,18 @@ class RTIMcu:
         """Horizon, intervals."""
         return self.settings.N
 
-    def source(self, precision: str) -> LQSource:
+    def source(self, precision: str, max_passes: int = RTI_MAX_PASSES) -> LQSource:
         """The QP solver's C in ``precision`` (``quadx_lq.h``, ``quadx_lq.c``).
 
         Parameters
         ----------
         precision : {"single", "double"}
             The real type.
+        max_passes : int
+            Cap on Riccati passes per QP (:data:`RTI_MAX_PASSES`); a capped QP gives a
+            feasible, suboptimal plan.
         """
-        return generate_lq_c(self.problem, precision=precision)
+        return generate_lq_c(self.problem, precision=precision, max_passes=max_passes)
 
     def twin(self) -> RTI:
         """The host RTI of the same problem (HPIPM, double precision), without fallback."""
