@@ -1,12 +1,14 @@
-"""The export on the Crazyflie's STM32F405, emulated: ``mcu/lqr-step``, ``mcu/rk4-step``, ``mcu/linear-mpc-step``.
+"""The export on the Crazyflie's STM32F405, emulated: ``mcu/lqr-step`` ... ``mcu/rti-step``.
 
 The ``stm32f405`` export (:func:`quadx.codegen.generate` with ``target="stm32f405"``: Crazyflie,
 dt = 0.05 s, single precision) is built once per run in a temporary folder with its generated
 ``mcu/Makefile`` (arm-none-eabi-gcc -O2, Cortex-M4F hard-float), and each image flies benchmark
 task B's figure-eight (200 steps) under QEMU's netduinoplus2 with ``-icount shift=0``, timing one
 call per step with the SysTick: the LQR law (``mcu/lqr-step``), the RK4 plant step
-(``mcu/rk4-step``) and the linear MPC (N = 20) on :mod:`quadx.qp`'s dual active set
-(``mcu/linear-mpc-step``). The figures are instruction counts, deterministic (independent of the
+(``mcu/rk4-step``), the linear MPC (N = 20) on :mod:`quadx.qp`'s dual active set
+(``mcu/linear-mpc-step``) and the RTI NMPC (N = 20) on its Riccati active set (``mcu/rti-step``;
+its baseline the host :class:`quadx.mpc.RTI` with HPIPM, and the steps whose QP hit the cap on
+Riccati passes). The figures are instruction counts, deterministic (independent of the
 host's load), so they may be compared with absolute bars; on the chip each instruction takes at
 least one cycle, so ``us_at_168mhz_lower_bound`` is a lower bound on the time. Memory: flash
 (code, constants, ``.data`` initial values) and RAM (``.data`` + ``.bss`` + the worst-case stack
@@ -27,7 +29,7 @@ from quadx.codegen import build_mcu, generate, missing_tools, verify_mcu
 from quadx.tasks import TASK_B
 
 #: The issue's bars, instructions per step (median).
-BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000}
+BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000, "rti": 1_680_000}
 
 
 @lru_cache(maxsize=1)
@@ -48,7 +50,7 @@ def _bench(part: str) -> dict:
         return {"skipped": figures["skipped"]}
     p = figures[part]
     ips = p["instructions_per_step"]
-    return {
+    out = {
         "instructions_median": ips["median"],
         "instructions_max": ips["max"],
         "bar_instructions": BARS[part],
@@ -62,6 +64,11 @@ def _bench(part: str) -> dict:
         "closed_loop_rmse_m": p["closed_loop_rmse_m"],
         "baselines": {"host_double_rmse_m": p["host_rmse_m"]},
     }
+    if "qp_capped_steps" in p:
+        out["qp_capped_steps"] = p["qp_capped_steps"]
+        out["qp_cap_passes"] = p["qp_cap_passes"]
+        out["max_position_diff_vs_host_m"] = p["max_position_diff_vs_host_m"]
+    return out
 
 
 @register("mcu/lqr-step")
@@ -89,3 +96,12 @@ def bench_linear_mpc_step(quick: bool = False) -> dict:
     Median and max over task B's closed loop; the image's flash and RAM.
     """
     return _bench("linear_mpc")
+
+
+@register("mcu/rti-step")
+def bench_rti_step(quick: bool = False) -> dict:
+    """Instructions per RTI NMPC step on the emulated STM32F405.
+
+    Median and max over task B's closed loop; the image's flash and RAM.
+    """
+    return _bench("rti")
