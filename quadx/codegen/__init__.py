@@ -25,8 +25,13 @@ Crazyflie's Cortex-M4F, single precision by default; :mod:`quadx.codegen._mcu`):
 loop. ``quadx_real`` is float or double (``precision``), CasADi's ``casadi_real`` the same type
 (:mod:`quadx.codegen._real`).
 
+On the chip the RTI NMPC is its own C (:func:`build_rti_mcu`, :mod:`quadx.codegen._rti_mcu`):
+CasADi's generated interval Jacobians and :mod:`quadx.qp`'s Riccati active set, static memory,
+no HPIPM.
+
 What it ignores: single precision covers the model, the LQR law and, on the chip, the linear
-MPC (on :mod:`quadx.qp`'s dual active set; the NMPC and RTI are double precision, host only);
+MPC (on :mod:`quadx.qp`'s dual active set) and the RTI NMPC (rotor bounds only, no tilt box);
+the NMPC is double precision, host only;
 the LQR export covers
 rotor-speed designs (not the wrench form); one linear MPC per program (OSQP's workspace is
 global).
@@ -45,6 +50,7 @@ from quadx.codegen._peers_run import verify_peers
 from quadx.codegen._qemu import QEMU_COMMAND, McuRun, run_image, verify_mcu
 from quadx.codegen._real import PRECISIONS
 from quadx.codegen._rti_c import RTIStep, build_rti_step, hpipm_link_folder, patch_hpipm_source
+from quadx.codegen._rti_mcu import RTI_MAX_PASSES, RTIMcu, build_rti_mcu
 from quadx.codegen._step import CodegenStep, GeneratedStep, step_c
 from quadx.codegen._templates import REAL_TYPE, c_literal, fill_template, read_template
 from quadx.codegen._verify import Verification, verify
@@ -61,6 +67,7 @@ __all__ = [
     "PRECISIONS",
     "QEMU_COMMAND",
     "REAL_TYPE",
+    "RTI_MAX_PASSES",
     "SATURATED_X0",
     "TARGETS",
     "BuildResult",
@@ -72,12 +79,14 @@ __all__ = [
     "McuImage",
     "McuRun",
     "NMPCStep",
+    "RTIMcu",
     "RTIStep",
     "Verification",
     "build",
     "build_mcu",
     "build_nmpc_step",
     "build_peers",
+    "build_rti_mcu",
     "build_rti_step",
     "c_literal",
     "cache_dir",

@@ -20,6 +20,9 @@ Files (``what`` selects the parts; ``model`` is always written, everything needs
 ``main.c``, ``bench.c``, ``Makefile``
     The closed loop on the figure-eight (plant = generated RK4), printing CSV; the timing loops
     of ``quadx bench``; the build.
+``quadx_qp.c/.h``, ``quadx_lq.c/.h`` (target ``stm32f405``)
+    :mod:`quadx.qp`'s generated solvers: the linear MPC's dual active set, the RTI's Riccati
+    active set (with CasADi's ``quadx_rti_gen.c``, the interval Jacobians).
 ``mcu/`` (target ``stm32f405``)
     The bare-metal build for the STM32F405 (:mod:`quadx.codegen._mcu`): startup code, linker
     scripts, the instruction counter, the example closed loop timed on the chip, its Makefile.
@@ -384,7 +387,8 @@ def generate(
     precision : str, optional
         ``"single"`` or ``"double"``, the C type of ``quadx_real``; default single for
         ``stm32f405``, double for the host. Single precision on the host covers the model and
-        the LQR law; ``stm32f405`` adds the linear MPC on :mod:`quadx.qp`'s dual active set.
+        the LQR law; ``stm32f405`` adds the linear MPC on :mod:`quadx.qp`'s dual active set and
+        the RTI NMPC on its Riccati active set (:mod:`quadx.codegen._rti_mcu`).
 
     Returns
     -------

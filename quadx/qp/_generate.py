@@ -22,7 +22,7 @@ from quadx.errors import ParameterError
 from quadx.qp._cformat import Precision, c_array, c_literal, c_sum, drop_zeros, sparse_rows
 from quadx.qp._problem import MPCProblem
 
-__all__ = ["QPSource", "generate_c"]
+__all__ = ["QPSource", "check_options", "generate_c"]
 
 _EPS = {"single": float(np.finfo(np.float32).eps), "double": float(np.finfo(np.float64).eps)}
 #: Scan tolerance of the active set (scaled units): a bound violated by less is left out (the
@@ -92,6 +92,33 @@ def _inward(bounds: np.ndarray, precision: Precision, *, up: bool) -> np.ndarray
     return f.astype(float)
 
 
+def check_options(precision: str, cap, default: int, name: str) -> int:
+    """The cap of a generated solver (``default`` for None), checked with the precision.
+
+    Parameters
+    ----------
+    precision : str
+        Must be ``"single"`` or ``"double"``.
+    cap : int or None
+        The cap on the solver's iterations.
+    default : int
+        The cap for None.
+    name : str
+        The cap's parameter name, for the message.
+
+    Raises
+    ------
+    ParameterError
+        An unknown precision or a cap below 1.
+    """
+    if precision not in ("single", "double"):
+        raise ParameterError(f"precision must be 'single' or 'double', got {precision!r}")
+    cap = default if cap is None else cap
+    if isinstance(cap, bool) or not isinstance(cap, (int, np.integer)) or cap < 1:
+        raise ParameterError(f"{name} must be a positive integer, got {cap!r}")
+    return int(cap)
+
+
 def _assign(lines: list[str], out: str, indent: str = "        ") -> str:
     return "\n".join(f"{indent}{out}[{i}] = {expr};" for i, expr in enumerate(lines))
 
@@ -118,12 +145,7 @@ def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_chan
     ParameterError
         An unknown precision or a cap below 1.
     """
-    if precision not in ("single", "double"):
-        raise ParameterError(f"precision must be 'single' or 'double', got {precision!r}")
-    if max_changes is None:
-        max_changes = 2 * problem.nv
-    if isinstance(max_changes, bool) or not isinstance(max_changes, (int, np.integer)) or max_changes < 1:
-        raise ParameterError(f"max_changes must be a positive integer, got {max_changes!r}")
+    max_changes = check_options(precision, max_changes, 2 * problem.nv, "max_changes")
     p, g, cq = problem, problem.gains, problem.condensed
     N, nx, nu = p.N, p.nx, p.nu
     A, B = p.A, p.B_s

@@ -24,7 +24,7 @@ import numpy as np
 
 from quadx.errors import ParameterError
 from quadx.qp._cformat import Precision, c_array, c_literal
-from quadx.qp._generate import QPSource, _template
+from quadx.qp._generate import QPSource, _template, check_options
 from quadx.qp._problem import _per_input, _weight
 
 __all__ = ["LQProblem", "LQSource", "generate_lq_c"]
@@ -242,12 +242,7 @@ def generate_lq_c(problem: LQProblem, *, precision: Precision = "single", max_pa
     ParameterError
         An unknown precision or a cap below 1.
     """
-    if precision not in ("single", "double"):
-        raise ParameterError(f"precision must be 'single' or 'double', got {precision!r}")
-    if max_passes is None:
-        max_passes = 3 * problem.nv
-    if isinstance(max_passes, bool) or not isinstance(max_passes, (int, np.integer)) or max_passes < 1:
-        raise ParameterError(f"max_passes must be a positive integer, got {max_passes!r}")
+    max_passes = check_options(precision, max_passes, 3 * problem.nv, "max_passes")
     p = problem
     data = [
         c_array("QQ", p.Q, precision),
