@@ -277,9 +277,35 @@ def test_solver_is_exact_on_the_rtis_qps(rti_mcu, solvers):
         active.append(sol.n_active)
         u = py.step(x, X_ref)
         x = np.asarray(plant(x, u, params.as_vector()), dtype=float).ravel()
-    assert worst <= 1e-9  # scaled units (x 1788 rad/s); measured ~1e-14
-    assert worst_f <= 2e-5  # float32; measured ~2e-6
+    assert worst <= 1e-9  # scaled units (x 1788 rad/s); measured 1.2e-11
+    assert worst_f <= 2e-5  # float32; measured 3.0e-6
     assert active[:3] == [0, 0, 0] and max(active[3:]) >= 15  # task B never saturates; the hard start does (20)
+
+
+def test_solver_agrees_with_hpipm_on_the_rtis_qps(rti_mcu, solvers):
+    """The host RTI's own QPs, saturated ones included (HPIPM at a tight tolerance): the same minimiser."""
+    import dataclasses
+
+    from quadx.mpc import RTI
+
+    settings = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-10, qp_max_iter=200)
+    rti = RTI(rti_mcu.params, TASK_B.reference(), settings=settings, fallback=None)
+    if rti.settings.qp_solver != "hpipm-direct":
+        pytest.skip("needs HPIPM's direct binding (CasADi 3.8.2)")
+    worst = 0.0
+    for start, steps in ((TASK_B.x0(), 3), (disturbed_states(), 4)):
+        rti.reset()
+        x = start.copy()
+        for k in range(steps):
+            rti(k * TASK_B.dt, x)
+            b = rti._buf
+            J = b.A.reshape(16 * N, 12).T
+            AB = np.stack([J[:, 16 * j : 16 * (j + 1)] for j in range(N)])
+            sol = solvers["double"].solve(AB, b.lba.reshape(N, 12), x, b.ref.reshape(N + 1, 12))
+            assert sol.solved and rti.last_step.success
+            worst = max(worst, float(np.abs(sol.v - b.w[: N * 16].reshape(N, 16)[:, 12:]).max()))
+            x = b.w[16:28].copy()  # the next state: the plan's first prediction
+    assert worst <= 1e-7  # scaled units; HPIPM stops at 1e-10 (4-10 iterations); measured 1.1e-8
 
 
 # ---------------------------------------------------------------- the generated C step, host
@@ -332,7 +358,7 @@ def test_generated_step_in_double_is_the_python_step(rti_mcu, host_double):
             u_c, u_py = c.step(x, X_ref), py.step(x, X_ref)
             worst = max(worst, float(np.abs(u_c - u_py).max()))
             x = np.asarray(plant(x, u_c, params.as_vector()), dtype=float).ravel()
-    assert worst <= 1e-7  # rad/s; measured ~1e-10 (the exact QPs agree to rounding)
+    assert worst <= 1e-7  # rad/s; measured 1.5e-8 (the exact QPs agree to rounding)
 
 
 @pytest.mark.slow

@@ -50,7 +50,9 @@ RTI_MAX_PASSES = 5
 
 @dataclass(frozen=True, eq=False)
 class RTIMcu:
-    """The MCU RTI's pieces: its NLP, the interval Function, the QP's fixed part.
+    """The MCU RTI's pieces.
+
+    Its NLP, the interval Function, the QP's fixed part.
 
     Attributes
     ----------
@@ -83,7 +85,9 @@ class RTIMcu:
         return self.settings.N
 
     def source(self, precision: str, max_passes: int = RTI_MAX_PASSES) -> LQSource:
-        """The QP solver's C in ``precision`` (``quadx_lq.h``, ``quadx_lq.c``).
+        """The QP solver's C in ``precision``.
+
+        ``quadx_lq.h`` and ``quadx_lq.c``.
 
         Parameters
         ----------
@@ -96,7 +100,10 @@ class RTIMcu:
         return generate_lq_c(self.problem, precision=precision, max_passes=max_passes)
 
     def twin(self) -> RTI:
-        """The host RTI of the same problem (HPIPM, double precision), without fallback."""
+        """The host RTI of the same problem, without fallback.
+
+        :class:`quadx.mpc.RTI`: HPIPM, double precision.
+        """
         return RTI(self.params, None, settings=self.settings, terminal_cost=self.Q_e, fallback=None)
 
 
