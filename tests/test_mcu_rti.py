@@ -469,6 +469,8 @@ def test_chip_saturating_start_caps_the_qp_within_the_budget(chip):
     assert np.abs(run.data[-1, 1:4] - run.data[-1, 17:20]).max() <= 0.1  # back on the figure-eight
 
 
-def test_tilt_limit_is_refused_for_the_chip():
+def test_tilt_limit_and_motor_states_are_refused_for_the_chip():
     with pytest.raises(ParameterError, match="tilt_max_deg must be None"):
         build_rti_mcu(TASK_B.params(), RTISettings(N=N, tilt_max_deg=30.0))
+    with pytest.raises(ParameterError, match="12-state model"):
+        build_rti_mcu(TASK_B.params().full(), TASK_B.rti_settings())

@@ -22,7 +22,7 @@ The host :class:`quadx.mpc.RTI` solves the same QP with HPIPM (an interior point
 reference window's yaw unwrapping and thrust check, and the fallback after a failed QP (it
 returns the status). A QP that hits the cap on Riccati passes returns a feasible, suboptimal
 plan, which the step uses and counts (``quadx_rti.capped``). The tilt box (state bounds) is not
-supported on this target.
+supported on this target, nor the 16-state prediction model of a vehicle with motor states.
 """
 
 from __future__ import annotations
@@ -124,8 +124,11 @@ def build_rti_mcu(params: QuadParams, settings: RTISettings) -> RTIMcu:
     Raises
     ------
     ParameterError
-        A tilt limit (state bounds: not supported on this target).
+        A tilt limit (state bounds: not supported on this target), or a vehicle with motor
+        states (the chip's RTI predicts with the seed's 12-state model).
     """
+    if params.has_motor_states:
+        raise ParameterError("the stm32f405 RTI predicts with the seed's 12-state model: params has motor states")
     if settings.tilt_max_deg is not None:
         raise ParameterError("the stm32f405 RTI bounds the inputs only: tilt_max_deg must be None")
     Q_e = lqr_terminal_cost(params, settings) if settings.Q_e is None else np.asarray(settings.Q_e, dtype=float)
