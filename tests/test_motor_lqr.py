@@ -86,13 +86,11 @@ def test_hover_trim_with_motor_states_is_an_equilibrium(full):
 def test_motor_aware_design_is_4_by_16_stable_with_bryson_rotor_weights(full, dt):
     res = design_lqr(full, dt=dt)
     assert res.K.shape == (4, 16) and res.stable
-    # controllable (PBH test: rank [A - lambda I, B] = 16 at every eigenvalue of A). The Krylov
-    # matrix's numerical rank (res.controllability) is 16 only for the discrete model: the
-    # continuous one spans 18 decades of singular values and numpy's tolerance sees rank 4.
+    # controllable (PBH test: rank [A - lambda I, B] = 16 at every eigenvalue of A), and the
+    # reported rank says so for the continuous model too (tests/test_controllability.py)
     A, B = np.asarray(res.sys.A), np.asarray(res.sys.B)
     assert all(np.linalg.matrix_rank(np.hstack([A - lam * np.eye(16), B])) == 16 for lam in np.linalg.eigvals(A))
-    if dt is not None:
-        assert res.controllability.rank == 16
+    assert res.controllability.rank == 16 and res.controllability.controllable
     assert res.dt == dt and res.poles.shape == (16,)
     d_rotor = res.weights["max_deviation"][INPUT_NAMES[0]]
     for name in ROTOR_STATE_NAMES:  # Bryson on the rotor-speed deviation: the input's allowance

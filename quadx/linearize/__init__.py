@@ -12,7 +12,7 @@ does not know the rotor limits except through the clip of :class:`LQRLaw` (the o
 integral action (a constant disturbance leaves a steady-state offset).
 """
 
-from quadx.linearize._analysis import Controllability, controllability, poles_as_pairs
+from quadx.linearize._analysis import Controllability, controllability, controllable_dimension, poles_as_pairs
 from quadx.linearize._controller import LQRController, wrap_angle, yaw_rotation
 from quadx.linearize._law import LQRLaw, lqr_law, wrap_expression
 from quadx.linearize._linear import InputKind, Linearization, discretize, jacobian_functions, linearize
@@ -39,6 +39,7 @@ __all__ = [
     "Trim",
     "bryson_weights",
     "controllability",
+    "controllable_dimension",
     "default_input_deviation",
     "design_lqr",
     "discretize",

@@ -1,4 +1,15 @@
-"""Controllability and poles of a linearised model (python-control ``ctrb``)."""
+"""Controllability and poles of a linearised model.
+
+The rank is the dimension of the controllable subspace, found by the orthogonal staircase
+(block Arnoldi) reduction of (A, B): each step keeps the directions of ``A V`` not yet spanned,
+judged by their singular values against ``n^2 eps max(|A|_1, |B|_1)``. The Krylov matrix
+C = [B, AB, ..., A^(n-1) B] of ``control.ctrb`` is still reported (its singular values), but its
+numerical rank is not the rank: with motor states the continuous hover model's A has entries
+1 / tau_m ~ 14 1/s beside couplings ~ 3e-3, the columns of C grow as 14^k and its singular values
+span 18 decades, so numpy's tolerance sees rank 4 of 16 for a controllable pair. The
+Popov-Belevitch-Hautus test (rank [A - lambda I, B] = n at each eigenvalue lambda of A) gives
+:attr:`Controllability.pbh_margin`, a scale-aware distance from losing controllability.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +20,7 @@ import numpy as np
 
 from quadx.errors import ParameterError
 
-__all__ = ["Controllability", "controllability", "poles_as_pairs"]
+__all__ = ["Controllability", "controllability", "controllable_dimension", "poles_as_pairs"]
 
 
 @dataclass(frozen=True)
@@ -21,13 +32,17 @@ class Controllability:
     Attributes
     ----------
     rank : int
-        Numerical rank of C (numpy's default tolerance on the singular values).
+        Dimension of the controllable subspace (orthogonal staircase reduction; see the module).
     n_states : int
         Number of states n; the pair (A, B) is controllable when ``rank == n_states``.
     sigma_min, sigma_max : float
         Smallest and largest singular values of C (units mixed: those of the states per input).
     singular_values : numpy.ndarray
         All singular values of C, descending.
+    pbh_margin : float
+        Smallest singular value of [A - lambda I, B] over the eigenvalues lambda of A, relative
+        to the largest of [A, B] (dimensionless; 0 when not controllable), with each column of B
+        scaled to the 2-norm of A so that the inputs' units drop out.
     """
 
     rank: int
@@ -35,6 +50,7 @@ class Controllability:
     sigma_min: float
     sigma_max: float
     singular_values: np.ndarray
+    pbh_margin: float = float("nan")
 
     @property
     def controllable(self) -> bool:
@@ -56,10 +72,57 @@ def _ab(sys_or_A, B=None) -> tuple[np.ndarray, np.ndarray]:
     return A, B
 
 
-def controllability(sys_or_A, B=None) -> Controllability:
-    """Controllability of (A, B): rank and singular values.
+def controllable_dimension(A: np.ndarray, B: np.ndarray) -> int:
+    """Dimension of the controllable subspace of (A, B).
 
-    The matrix comes from ``control.ctrb``.
+    By the orthogonal staircase (block Arnoldi) reduction.
+
+    Parameters
+    ----------
+    A : numpy.ndarray, shape (n, n)
+        State matrix.
+    B : numpy.ndarray, shape (n, m)
+        Input matrix.
+
+    Examples
+    --------
+    >>> controllable_dimension(np.diag([-1.0, -2.0]), np.array([[1.0], [0.0]]))
+    1
+    """
+    n = A.shape[0]
+    tol = n * n * np.finfo(float).eps * max(np.linalg.norm(A, 1), np.linalg.norm(B, 1))
+    V = np.zeros((n, 0))
+    W = B
+    while V.shape[1] < n:
+        for _ in range(2):  # Gram-Schmidt twice: orthogonal to working precision
+            W = W - V @ (V.T @ W)
+        U, s, _ = np.linalg.svd(W, full_matrices=False)
+        r = int(np.sum(s > tol))
+        if r == 0:
+            break
+        V = np.hstack([V, U[:, :r]])
+        W = A @ U[:, :r]
+    return V.shape[1]
+
+
+def _pbh_margin(A: np.ndarray, B: np.ndarray) -> float:
+    n = A.shape[0]
+    norms = np.linalg.norm(B, axis=0)
+    if not norms.any():
+        return 0.0
+    a = np.linalg.norm(A, 2) or 1.0
+    B = B[:, norms > 0] * (a / norms[norms > 0])  # each input column as large as A: units drop out
+    scale = np.linalg.norm(np.hstack([A, B]), 2)
+    eye = np.eye(n)
+    return min(
+        float(np.linalg.svd(np.hstack([A - lam * eye, B]), compute_uv=False)[n - 1]) for lam in np.linalg.eigvals(A)
+    ) / float(scale)
+
+
+def controllability(sys_or_A, B=None) -> Controllability:
+    """Controllability of (A, B): rank, PBH margin, ctrb's spectrum.
+
+    The singular values are those of ``control.ctrb``.
 
     Parameters
     ----------
@@ -81,11 +144,12 @@ def controllability(sys_or_A, B=None) -> Controllability:
     C = np.asarray(control.ctrb(A, B), dtype=float)
     sv = np.linalg.svd(C, compute_uv=False)
     return Controllability(
-        rank=int(np.linalg.matrix_rank(C)),
+        rank=controllable_dimension(A, B),
         n_states=A.shape[0],
         sigma_min=float(sv[min(C.shape) - 1]),
         sigma_max=float(sv[0]),
         singular_values=sv,
+        pbh_margin=_pbh_margin(A, B),
     )
 
 

@@ -249,6 +249,7 @@ class LQRResult:
             "open_loop_poles": poles_as_pairs(self.open_loop_poles),
             "controllability_rank": self.controllability.rank,
             "controllability_sigma_min": self.controllability.sigma_min,
+            "controllability_pbh_margin": self.controllability.pbh_margin,
             "weights": self.weights,
             "inputs": self.inputs,
             "dt": self.dt,
