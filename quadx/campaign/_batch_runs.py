@@ -52,6 +52,9 @@ def batch_ineligibility(run: RunSpec) -> str | None:
         return f"reference {c['reference'].get('name')!r} is not a hover or point set-point"
     if Disturbance.from_mapping(c["disturbance"]).active:
         return "the plant has wind or rotor noise"
+    for key in ("plant_model", "controller_model"):
+        if c["vehicle"].get(key, "seed") != "seed":
+            return f"{key} is {c['vehicle'][key]!r}: the batch rollout flies the seed model only"
     if c["simulation"]["plant"] not in ("rk4", "euler"):
         return f"plant {c['simulation']['plant']!r} is not rk4 or euler"
     return None

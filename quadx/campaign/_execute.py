@@ -6,6 +6,12 @@ the controller on the *nominal* vehicle (cached per worker process, ``reset()`` 
 flight), flies it and returns a plain record; an exception becomes a record with
 ``status = "error"``, the error and its traceback, so a failing run is reported, not lost.
 
+The plant is the ``[vehicle]`` with its physical terms on or off as ``plant_model`` says
+(``"full"`` or ``"seed"``, the default), the controller is designed on the same vehicle with
+``controller_model``'s terms: e.g. the seed LQR or the motor-aware LQR (16 states) flown on the
+plant with motor lag. A plant with motor states starts its rotor speeds at the hover speed; a
+seed-model controller sees its first 12 states.
+
 Controllers (``[controller] name``, options in ``[controller.settings]``):
 
 - ``lqr``: :func:`quadx.linearize.design_lqr` (``max_deviation``, ``Q``, ``R``, ``inputs``)
@@ -35,13 +41,16 @@ from typing import Any
 import numpy as np
 
 from quadx.campaign._plant import Disturbance, fly_disturbed, perturb_params, spread_state
-from quadx.campaign._spec import RunSpec, nominal_params
+from quadx.campaign._spec import RunSpec, check_vehicle, controller_params, plant_params
 from quadx.errors import ParameterError
 from quadx.names import STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import SUMMARY_METRICS, Controller, Reference, run_closed_loop
 
 __all__ = ["build_controller", "build_reference", "check_config", "execute_run", "initial_state"]
+
+#: Controllers that can be designed on the full model (``[vehicle] controller_model = "full"``).
+FULL_MODEL_CONTROLLERS: tuple[str, ...] = ("lqr", "dlqr", "open-loop")
 
 #: Metrics kept in each run's record (those of :func:`quadx.sim.closed_loop_metrics`).
 _METRICS = (*SUMMARY_METRICS, "failures", "diverged", "duration_s")
@@ -173,10 +182,21 @@ def check_config(config: Mapping[str, Any]) -> None:
     import dataclasses
     import inspect
 
-    nominal_params(config["vehicle"])
+    check_vehicle(config["vehicle"])
     build_reference(config["reference"])
     table = config["controller"]
     name, settings = table.get("name", "lqr"), dict(table.get("settings", {}))
+    if config["vehicle"].get("controller_model", "seed") == "full" and name not in FULL_MODEL_CONTROLLERS:
+        raise ParameterError(
+            f"campaign spec [vehicle]: controller_model = 'full' is available for {', '.join(FULL_MODEL_CONTROLLERS)}; "
+            f"{name!r} predicts with the seed model only (use controller_model = 'seed')"
+        )
+    wind = config["disturbance"].get("wind_velocity_m_s", (0.0, 0.0, 0.0))
+    if any(wind) and not plant_params(config["vehicle"]).has_physical_terms:
+        raise ParameterError(
+            "campaign spec [disturbance]: wind_velocity_m_s acts through the drag terms, which the plant has none "
+            "of; set [vehicle] plant_model = 'full' (a vehicle with drag terms), or give wind_force_N"
+        )
     if name in ("lqr", "dlqr"):
         from quadx.linearize import design_lqr
 
@@ -206,11 +226,12 @@ def _case_key(config: Mapping[str, Any]) -> str:
 
 @lru_cache(maxsize=8)
 def _cached_case(key: str) -> tuple[QuadParams, Reference, Controller]:
+    """The nominal plant, the reference and the controller (built on its own model)."""
     config = json.loads(key)
-    nominal = nominal_params(config["vehicle"])
     reference = build_reference(config["reference"])
-    controller = build_controller(nominal, reference, config["controller"], config["simulation"]["dt"])
-    return nominal, reference, controller
+    design = controller_params(config["vehicle"])
+    controller = build_controller(design, reference, config["controller"], config["simulation"]["dt"])
+    return plant_params(config["vehicle"]), reference, controller
 
 
 def _jsonable(obj: Any) -> Any:

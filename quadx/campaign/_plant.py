@@ -12,8 +12,12 @@ sample) and the rotors turn at ``clip(u + noise, omega_min, omega_max)`` instead
 ``u``. The gust is a first-order Gauss-Markov process per axis, w_{k+1} = a w_k +
 sqrt(1 - a^2) sigma e_k with a = exp(-dt / tau), started from its stationary law.
 
-What it ignores: wind acts as a force on the centre of mass only (no drag model, no torque, no
-effect on rotor thrust); rotor noise is white per sample (no motor dynamics).
+A plant with physical terms (``plant_model = "full"``) is the model of :mod:`quadx.model._full`
+with those terms (16 states with motor lag); a wind *velocity* then acts through its drag terms
+(the model's own wind input), beside any wind force.
+
+What it ignores: a wind force acts on the centre of mass only (no torque, no effect on rotor
+thrust); rotor noise is white per sample (on the command: with motor lag the motors filter it).
 """
 
 from __future__ import annotations
@@ -27,8 +31,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from quadx.errors import ParameterError
 from quadx.model import Method, build_model, make_step
-from quadx.names import NP, NU, NX, PARAM_INDEX, STATE_INDEX
+from quadx.names import FULL_PARAM_INDEX, NP, NU, NX, PARAM_INDEX, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.sim import ClosedLoopResult, Controller, run_closed_loop
 
@@ -123,12 +128,16 @@ class Disturbance:
         Correlation time of the gust, s.
     rotor_noise_std_rad_s : float
         Standard deviation of white noise added to each rotor's commanded speed, rad/s.
+    wind_velocity_m_s : tuple of float
+        Constant inertial wind velocity [w_x, w_y, w_z], m/s, acting through the plant model's
+        drag terms (a plant with physical terms only).
     """
 
     wind_force_N: tuple[float, float, float] = (0.0, 0.0, 0.0)
     gust_std_N: float = 0.0
     gust_time_constant_s: float = 1.0
     rotor_noise_std_rad_s: float = 0.0
+    wind_velocity_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     @classmethod
     def from_mapping(cls, table: Mapping[str, Any]) -> Disturbance:
@@ -144,12 +153,18 @@ class Disturbance:
             gust_std_N=float(table.get("gust_std_N", 0.0)),
             gust_time_constant_s=float(table.get("gust_time_constant_s", 1.0)),
             rotor_noise_std_rad_s=float(table.get("rotor_noise_std_rad_s", 0.0)),
+            wind_velocity_m_s=tuple(float(v) for v in table.get("wind_velocity_m_s", (0.0, 0.0, 0.0))),
         )
 
     @property
     def active(self) -> bool:
         """Whether any disturbance is on."""
-        return any(self.wind_force_N) or self.gust_std_N > 0 or self.rotor_noise_std_rad_s > 0
+        return (
+            any(self.wind_force_N)
+            or self.gust_std_N > 0
+            or self.rotor_noise_std_rad_s > 0
+            or any(self.wind_velocity_m_s)
+        )
 
     def wind_sequence(self, n: int, dt: float, rng: np.random.Generator) -> np.ndarray:
         """Wind force held over each of ``n`` samples, N, shape (n, 3).
@@ -178,20 +193,28 @@ class Disturbance:
 
 @lru_cache(maxsize=16)
 def _wind_rhs(f: ca.Function) -> ca.Function:
-    x = ca.SX.sym("x", NX)
+    nx, n_p = f.sparsity_in(0).numel(), f.sparsity_in(2).numel()
+    x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", NU)
-    pw = ca.SX.sym("p", NP + 3)  # [p; F_wind]
-    p = pw[0:NP]
-    push = ca.vertcat(ca.SX.zeros(3), pw[NP : NP + 3] / p[_IM], ca.SX.zeros(6))
+    pw = ca.SX.sym("p", n_p + 3)  # [p; F_wind]
+    p = pw[0:n_p]
+    push = ca.vertcat(ca.SX.zeros(3), pw[n_p : n_p + 3] / p[_IM], ca.SX.zeros(nx - 6))
     return ca.Function("f_wind", [x, u, pw], [f(x, u, p) + push], ["x", "u", "p"], ["xdot"])
 
 
 @lru_cache(maxsize=32)
-def wind_step(params: QuadParams, dt: float, method: Method = "rk4", substeps: int = 1) -> ca.Function:
+def wind_step(
+    params: QuadParams,
+    dt: float,
+    method: Method = "rk4",
+    substeps: int = 1,
+    wind_velocity: tuple[float, float, float] = (0.0, 0.0, 0.0),
+) -> ca.Function:
     """The plant's ``step(x, u, F_wind) -> x_next`` over ``dt`` (s) with an external force (N).
 
     The model's integrator step (:func:`quadx.model.make_step`) of ``f(x, u, p)`` plus the force
-    over the mass, with ``params`` folded in.
+    over the mass, with ``params`` folded in. The state is the model's: 12, or 16 with motor
+    states (``params.has_motor_states``).
 
     Parameters
     ----------
@@ -203,12 +226,29 @@ def wind_step(params: QuadParams, dt: float, method: Method = "rk4", substeps: i
         Integrator.
     substeps : int
         Integrator steps per sample.
+    wind_velocity : tuple of float
+        Constant inertial wind velocity, m/s (z up), acting through the model's drag terms; only
+        a model with physical terms has them (``params.has_physical_terms``).
+
+    Raises
+    ------
+    ParameterError
+        A non-zero ``wind_velocity`` for a model without physical terms.
     """
-    step = make_step(_wind_rhs(build_model(params).f), dt, method, substeps)
-    x = ca.SX.sym("x", NX) if not step.is_a("MXFunction") else ca.MX.sym("x", NX)
-    sym = type(x)
-    u, F = sym.sym("u", NU), sym.sym("F_wind", 3)
-    x_next = step(x, u, ca.vertcat(params.as_vector(), F))
+    model = build_model(params)
+    p = np.array(model.p, dtype=float).ravel()
+    if any(wind_velocity):
+        if p.size == NP:
+            raise ParameterError(
+                "a wind velocity acts through the drag terms, which the seed model has none of; "
+                "fly the full model (plant_model = 'full') or give a wind force"
+            )
+        p[FULL_PARAM_INDEX["wind_x"] : FULL_PARAM_INDEX["wind_z"] + 1] = wind_velocity
+    step = make_step(_wind_rhs(model.f), dt, method, substeps)
+    nx = model.f.sparsity_in(0).numel()
+    sym = ca.MX if step.is_a("MXFunction") else ca.SX
+    x, u, F = sym.sym("x", nx), sym.sym("u", NU), sym.sym("F_wind", 3)
+    x_next = step(x, u, ca.vertcat(p, F))
     return ca.Function("plant_wind", [x, u, F], [x_next], ["x", "u", "F_wind"], ["x_next"])
 
 
@@ -239,8 +279,9 @@ def fly_disturbed(
         The plant's parameters.
     controller : Controller
         ``u = controller(t, x)``.
-    x0 : array_like, shape (12,)
-        Initial state.
+    x0 : array_like, shape (12,) or (16,)
+        Initial state; with motor states in the plant and 12 values, the rotors start at the
+        hover speed (as in :func:`quadx.sim.run_closed_loop`).
     n_steps : int
         Number of samples.
     dt : float
@@ -256,7 +297,7 @@ def fly_disturbed(
     substeps : int
         Integrator steps per sample.
     """
-    step = wind_step(params, float(dt), plant_method, substeps)
+    step = wind_step(params, float(dt), plant_method, substeps, disturbance.wind_velocity_m_s)
     wind = disturbance.wind_sequence(n_steps, dt, rng)
     noise = disturbance.rotor_noise_std_rad_s * rng.standard_normal((n_steps, NU))
     lo, hi = params.omega_min, params.omega_max

@@ -1,4 +1,4 @@
-"""Score a campaign's results folder per sweep value: success, RMSE, tilt, solve times, fallbacks.
+"""Score a campaign's results folder per sweep value: success, convergence, RMSE, solve times.
 
 A run *succeeded* when it flew to the end without losing the vehicle (``status = "ok"``); it
 *failed* when it diverged (:func:`quadx.sim.vehicle_lost`: Euler singularity, flipped over or a
@@ -130,6 +130,9 @@ class CampaignReport:
                 g["label"]: {
                     "runs": g["runs"],
                     "success_rate": g["success_rate"],
+                    "converged_fraction": g["converged_fraction"],
+                    "diverged": g["diverged"],
+                    "final_error_median_m": g["final_position_error_m"]["median"],
                     "rmse_median_m": g["rmse_m"]["median"],
                     "rmse_p90_m": g["rmse_m"]["p90"],
                     "max_tilt_p90_deg": g["max_tilt_deg"]["p90"],
@@ -146,16 +149,22 @@ class CampaignReport:
         def f(v: float | None, spec: str) -> str:
             return "-" if v is None else format(v, spec)
 
+        w = max([24, *(len(g["label"]) for g in self.groups)])
         head = (
-            f"{'sweep':<24} {'runs':>5} {'ok %':>6} {'RMSE med':>9} {'RMSE p90':>9} {'tilt p90':>9} "
-            f"{'solve med':>10} {'solve p90':>10} {'fallbacks':>9}"
+            f"{'sweep':<{w}} {'runs':>5} {'ok %':>6} {'conv %':>6} {'final med':>9} {'RMSE med':>9} {'RMSE p90':>9} "
+            f"{'tilt p90':>9} {'solve med':>10} {'solve p90':>10} {'fallbacks':>9}"
         )
-        units = f"{'':<24} {'':>5} {'':>6} {'m':>9} {'m':>9} {'deg':>9} {'ms':>10} {'ms':>10} {'steps':>9}"
+        units = (
+            f"{'':<{w}} {'':>5} {'':>6} {'':>6} {'m':>9} {'m':>9} {'m':>9} {'deg':>9} {'ms':>10} {'ms':>10} "
+            f"{'steps':>9}"
+        )
         lines = [f"campaign {self.name}: {len(self.records)} of {self.n_planned} runs", head, units]
         for g in self.groups:
             rate = None if g["success_rate"] is None else 100 * g["success_rate"]
+            conv = None if g["converged_fraction"] is None else 100 * g["converged_fraction"]
             lines.append(
-                f"{g['label'][:24]:<24} {g['runs']:>5} {f(rate, '.1f'):>6} {f(g['rmse_m']['median'], '.4f'):>9} "
+                f"{g['label']:<{w}} {g['runs']:>5} {f(rate, '.1f'):>6} {f(conv, '.1f'):>6} "
+                f"{f(g['final_position_error_m']['median'], '.2e'):>9} {f(g['rmse_m']['median'], '.4f'):>9} "
                 f"{f(g['rmse_m']['p90'], '.4f'):>9} {f(g['max_tilt_deg']['p90'], '.2f'):>9} "
                 f"{f(g['solve_ms_median']['median'], '.3f'):>10} {f(g['solve_ms_p90']['p90'], '.3f'):>10} "
                 f"{g['fallbacks']:>9}"

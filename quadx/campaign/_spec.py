@@ -25,16 +25,21 @@ from typing import Any
 
 from quadx._toml import read_toml
 from quadx.errors import ParameterError
+from quadx.names import TERM_NAMES
 from quadx.params import QuadParams
 
 __all__ = [
     "CONTROLLER_NAMES",
+    "MODEL_NAMES",
     "PERTURBABLE",
     "REFERENCE_NAMES",
     "CampaignSpec",
     "RunSpec",
+    "check_vehicle",
+    "controller_params",
     "load_spec",
     "nominal_params",
+    "plant_params",
     "spec_from_dict",
 ]
 
@@ -44,16 +49,26 @@ CONTROLLER_NAMES: tuple[str, ...] = ("lqr", "dlqr", "nmpc", "open-loop")
 REFERENCE_NAMES: tuple[str, ...] = ("hover", "point", "step", "circle", "figure8", "helix")
 #: QuadParams fields that ``[perturbation]`` may scale.
 PERTURBABLE: tuple[str, ...] = ("m", "I_x", "I_y", "I_z", "l_x", "l_y", "c_T", "c_RD")
+#: ``[vehicle] plant_model`` / ``controller_model``: the vehicle's physical terms off or on.
+MODEL_NAMES: tuple[str, ...] = ("seed", "full")
+_MODEL_KEYS: tuple[str, ...] = ("plant_model", "controller_model")
 
+_VEHICLE_KEYS = {"preset", "params", "params_toml", *_MODEL_KEYS, *TERM_NAMES}
 _TABLES = {
     "campaign": {"name", "description", "seed", "samples", "save_trajectories"},
-    "vehicle": {"preset", "params"},
+    "vehicle": _VEHICLE_KEYS - {"params_toml"},
     "controller": {"name", "settings"},
     "reference": None,  # name + the factory's keyword arguments
     "simulation": {"dt", "steps", "duration", "plant", "substeps", "x0"},
     "perturbation": {"distribution", *PERTURBABLE},
     "initial_state": {"position_m", "velocity_m_s", "angles_deg", "rates_rad_s"},
-    "disturbance": {"wind_force_N", "gust_std_N", "gust_time_constant_s", "rotor_noise_std_rad_s"},
+    "disturbance": {
+        "wind_force_N",
+        "gust_std_N",
+        "gust_time_constant_s",
+        "rotor_noise_std_rad_s",
+        "wind_velocity_m_s",
+    },
     "sweep": None,  # dotted path -> list of values
 }
 
@@ -216,31 +231,106 @@ def _check_vehicle(data: Mapping[str, Any], base_dir: Path | None) -> dict[str, 
     if "preset" in vehicle and "params" in vehicle:
         raise _err("vehicle", "give preset or params, not both")
     if "params" in vehicle:
-        path = Path(vehicle["params"])
+        path = Path(vehicle.pop("params"))
         if not path.is_absolute() and base_dir is not None:
             path = base_dir / path
-        vehicle = {"params_toml": path.read_text(encoding="utf-8")} if path.is_file() else vehicle
-        if "params_toml" not in vehicle:
+        if not path.is_file():
             raise _err("vehicle", f"params file not found: {path}")
+        vehicle["params_toml"] = path.read_text(encoding="utf-8")
     else:
         vehicle.setdefault("preset", "crazyflie")
-    nominal_params(vehicle)  # validates
+    check_vehicle(vehicle)
     return vehicle
+
+
+def check_vehicle(vehicle: Mapping[str, Any]) -> None:
+    """Check a run's ``[vehicle]`` table: keys, models, terms.
+
+    The plant and controller models are built, so a swept value is checked too.
+
+    Parameters
+    ----------
+    vehicle : mapping
+        The table (as in :attr:`RunSpec.config`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the bad key: an unknown key, a model other than ``"seed"``/``"full"``, a
+        negative term, or a motor-aware controller on a plant without motor states.
+    """
+    bad = set(vehicle) - _VEHICLE_KEYS
+    if bad:
+        raise _err("vehicle", f"unknown keys {sorted(bad)}; known: {sorted(_VEHICLE_KEYS - {'params_toml'})}")
+    for key in _MODEL_KEYS:
+        if vehicle.get(key, "seed") not in MODEL_NAMES:
+            raise _err("vehicle", f"{key} must be one of {MODEL_NAMES}, got {vehicle[key]!r}")
+    for key in TERM_NAMES:
+        if key in vehicle:
+            _number(vehicle, key, "vehicle", 0.0)
+    plant, design = plant_params(vehicle), controller_params(vehicle)
+    if design.has_motor_states and not plant.has_motor_states:
+        raise _err(
+            "vehicle",
+            "controller_model = 'full' needs the actual rotor speeds (tau_m > 0: motor states) but the plant has "
+            "none; use plant_model = 'full', or controller_model = 'seed'",
+        )
 
 
 def nominal_params(vehicle: Mapping[str, Any]) -> QuadParams:
     """The nominal vehicle of a spec's ``[vehicle]`` table.
 
+    With the table's physical terms recorded, as they load (off).
+
     Parameters
     ----------
     vehicle : mapping
         The table: ``preset`` (a preset's name, default ``"crazyflie"``) or ``params_toml``
-        (a parameter file's text, inlined).
+        (a parameter file's text, inlined), and any of the physical terms ``tau_m`` (s),
+        ``k_d``, ``k_z`` (kg/rad), ``c_Dx``, ``c_Dy``, ``c_Dz`` (kg/m) replacing the file's.
     """
     if "params_toml" in vehicle:
         data = tomllib.loads(vehicle["params_toml"])
-        return QuadParams._from_toml_dict(data, origin="campaign spec [vehicle] params")
-    return QuadParams.preset(vehicle.get("preset", "crazyflie"))
+        params = QuadParams._from_toml_dict(data, origin="campaign spec [vehicle] params")
+    else:
+        params = QuadParams.preset(vehicle.get("preset", "crazyflie"))
+    terms = {k: float(vehicle[k]) for k in TERM_NAMES if k in vehicle}
+    return params.with_(**terms) if terms else params
+
+
+def _model(vehicle: Mapping[str, Any], key: str) -> QuadParams:
+    name = vehicle.get(key, "seed")
+    if name not in MODEL_NAMES:
+        raise _err("vehicle", f"{key} must be one of {MODEL_NAMES}, got {name!r}")
+    params = nominal_params(vehicle)
+    return params.full() if name == "full" else params.seed()
+
+
+def plant_params(vehicle: Mapping[str, Any]) -> QuadParams:
+    """The nominal plant of a ``[vehicle]`` table.
+
+    Its physical terms on (``plant_model = "full"``) or off (``"seed"``, the default).
+
+    Parameters
+    ----------
+    vehicle : mapping
+        The table (see :func:`nominal_params`).
+    """
+    return _model(vehicle, "plant_model")
+
+
+def controller_params(vehicle: Mapping[str, Any]) -> QuadParams:
+    """The controller's design model of a ``[vehicle]`` table.
+
+    Its physical terms on (``controller_model = "full"``: e.g. the motor-aware LQR on 16 states)
+    or off (``"seed"``, the default).
+
+    Parameters
+    ----------
+    vehicle : mapping
+        The table (see :func:`nominal_params`).
+    """
+    return _model(vehicle, "controller_model")
 
 
 def _check_simulation(data: Mapping[str, Any]) -> dict[str, Any]:
@@ -284,6 +374,8 @@ def _check_random_tables(data: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
         "gust_time_constant_s": _number(dist_t, "gust_time_constant_s", "disturbance", 1.0),
         "rotor_noise_std_rad_s": _number(dist_t, "rotor_noise_std_rad_s", "disturbance", 0.0),
     }
+    if "wind_velocity_m_s" in dist_t:  # only when given: older specs keep their digest
+        disturbance["wind_velocity_m_s"] = _vector(dist_t, "wind_velocity_m_s", "disturbance", 3, [0.0] * 3)
     if disturbance["gust_time_constant_s"] <= 0:
         raise _err("disturbance", "gust_time_constant_s must be positive")
     return {"perturbation": {"distribution": dist, **pert}, "initial_state": init, "disturbance": disturbance}
