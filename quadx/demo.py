@@ -1,7 +1,11 @@
 """The main job behind ``quadx demo``: hover LQR from a disturbed start, figure-eight NMPC.
 
-:func:`run_demo` only computes (two closed-loop flights and their summary); the command writes
-the figures, the animation and ``summary.json`` (see :mod:`quadx.cli._demo`).
+:func:`run_demo` only computes (the closed-loop flights and their summary); the command writes
+the figures, the animation and ``summary.json`` (see :mod:`quadx.cli._demo`). Beside the flights
+on the seed's model, the summary's ``full_plant`` flies the same hover start on the vehicle with
+its physical terms on (the Crazyflie's 72 ms motors and rotor drag) under the LQR designed on the
+seed model and under the motor-aware LQR (designed on the full model, 16 states), at
+:data:`LQR_DT`: what the model the gains were designed on means for the vehicle they fly.
 """
 
 from __future__ import annotations
@@ -15,16 +19,31 @@ import numpy as np
 
 from quadx.linearize import LQRController, design_lqr
 from quadx.mpc import NMPC, RTI, LinearMPC, NMPCSettings, RTISettings
+from quadx.names import TERM_NAMES
 from quadx.params import QuadParams
 from quadx.reference import figure8_reference
 from quadx.sim import SUMMARY_METRICS, ClosedLoopResult, hover_reference, run_closed_loop, tilted_state
 
-__all__ = ["DEMO_HOVER", "LQR_DT", "DemoRuns", "run_demo"]
+__all__ = ["DEMO_HOVER", "FULL_PLANT_RUNS", "LQR_DT", "DemoRuns", "demo_start", "full_plant_lines", "run_demo"]
 
 #: Where the hover LQR flies to, m.
 DEMO_HOVER: tuple[float, float, float] = (0.0, 0.0, 1.0)
 #: The LQR's sample time, s.
 LQR_DT: float = 0.01
+#: The hover flights on the full plant: name -> the controller's design model.
+FULL_PLANT_RUNS: dict[str, str] = {"seed-lqr": "seed", "motor-aware-lqr": "full"}
+
+
+def demo_start() -> np.ndarray:
+    """The hover LQR's disturbed start, shape (12,).
+
+    0.5 m from :data:`DEMO_HOVER` (azimuth 45 deg), 0.3 m low, tilted 20 deg away from the
+    target, yawed 30 deg, at rest.
+    """
+    x0 = tilted_state(0.5, 20.0, 45.0)
+    x0[2] = DEMO_HOVER[2] - 0.3
+    x0[8] = math.radians(30.0)
+    return x0
 
 
 @dataclass
@@ -41,11 +60,15 @@ class DemoRuns:
         The flights.
     wall_s : dict of str to float
         Wall time of each flight including the controller's construction, s.
+    full_plant : dict of str to ClosedLoopResult
+        The hover flights on the vehicle with its physical terms on (``params.full()``), by
+        :data:`FULL_PLANT_RUNS` name: the seed-model LQR and the motor-aware LQR.
     """
 
     params: QuadParams
     runs: dict[str, ClosedLoopResult] = field(default_factory=dict)
     wall_s: dict[str, float] = field(default_factory=dict)
+    full_plant: dict[str, ClosedLoopResult] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """The metrics of every run, JSON-ready.
@@ -65,7 +88,54 @@ class DemoRuns:
                 "wall_s": self.wall_s.get(name),
                 "final_state": res.X[-1].tolist(),
             }
+        if self.full_plant:
+            full = self.params.full()
+            out["full_plant"] = {
+                "terms": {name: getattr(full, name) for name in TERM_NAMES},
+                "motor_states": full.has_motor_states,
+                "dt_s": LQR_DT,
+                "runs": {
+                    name: {
+                        "controller_model": FULL_PLANT_RUNS[name],
+                        "converged": res.converged(),
+                        "diverged": res.diverged,
+                        "duration_s": float(res.t[-1]),
+                        "message": res.message,
+                        **{
+                            k: res.metrics[k] for k in ("final_position_error_m", "max_tilt_deg", "saturation_fraction")
+                        },
+                        "final_state": res.X[-1].tolist(),
+                    }
+                    for name, res in self.full_plant.items()
+                },
+            }
         return out
+
+
+def full_plant_lines(summary: dict[str, Any]) -> list[str]:
+    """The summary's full-plant flights as a few lines of text.
+
+    Empty without ``full_plant``.
+
+    Parameters
+    ----------
+    summary : dict
+        :meth:`DemoRuns.summary`.
+    """
+    full = summary.get("full_plant")
+    if not full:
+        return []
+    terms = ", ".join(f"{k} = {v:g}" for k, v in full["terms"].items() if v)
+    lines = [f"on the full plant ({terms or 'no physical terms'}), hover LQR at {1 / full['dt_s']:g} Hz:"]
+    for name, r in full["runs"].items():
+        if r["converged"]:
+            verdict = f"converged, final error {r['final_position_error_m']:.1e} m"
+        elif r["diverged"]:
+            verdict = f"diverged: {r['message']}"
+        else:
+            verdict = f"not converged, {r['final_position_error_m']:.2f} m off after {r['duration_s']:g} s"
+        lines.append(f"  {name:<16} {verdict}; rotors at a limit {100 * r['saturation_fraction']:.0f} % of steps")
+    return lines
 
 
 def run_demo(
@@ -85,8 +155,9 @@ def run_demo(
     params : QuadParams, optional
         Vehicle; default the Crazyflie preset.
     hover_duration : float
-        LQR flight, s (sample time :data:`LQR_DT`). It starts 0.5 m from :data:`DEMO_HOVER`,
-        0.3 m low, tilted 20 deg away from the target and yawed 30 deg.
+        LQR flight, s (sample time :data:`LQR_DT`), from :func:`demo_start`: 0.5 m from
+        :data:`DEMO_HOVER`, 0.3 m low, tilted 20 deg away from the target and yawed 30 deg. The
+        full-plant flights (:attr:`DemoRuns.full_plant`) are as long.
     figure8_duration : float
         Flights on benchmark task B's figure-eight (dt 0.05 s, N = 20) from rest at (0, 0, 1), s:
         the IPOPT NMPC, its real-time iteration (RTI, HPIPM) and the linear MPC (OSQP).
@@ -104,14 +175,17 @@ def run_demo(
 
     t0 = time.perf_counter()
     target = hover_reference(DEMO_HOVER)
-    x0 = tilted_state(0.5, 20.0, 45.0)
-    x0[2] = DEMO_HOVER[2] - 0.3
-    x0[8] = math.radians(30.0)
+    x0 = demo_start()
     lqr = LQRController(design_lqr(params), reference=target)
     demo.runs["lqr-hover"] = run_closed_loop(
         params, lqr, x0, hover_duration, LQR_DT, reference=target, progress=progress
     )
     demo.wall_s["lqr-hover"] = time.perf_counter() - t0
+    plant = params.full()
+    for name, model in FULL_PLANT_RUNS.items():
+        design = plant if model == "full" else params.seed()
+        ctrl = LQRController(design_lqr(design), reference=target)
+        demo.full_plant[name] = run_closed_loop(plant, ctrl, x0, hover_duration, LQR_DT, reference=target)
 
     settings = NMPCSettings()
     eight = figure8_reference()

@@ -3,7 +3,8 @@
 The command runs once per module. Every Figure it saves is kept (``quadx.viz.save_figure`` is
 wrapped, the figures are the command's own), so the tests read the axes, lines and legends the
 demo drew, open the PNG and GIF files it wrote, and check ``summary.json`` against what the same
-controllers give when flown directly and against the linearised closed loop.
+controllers give when flown directly and against the linearised closed loop, and the summary's
+flights on the full plant (seed-model LQR vs motor-aware LQR) against the same flights flown here.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from PIL import Image
 import quadx.viz
 from quadx import QuadParams
 from quadx.cli import main
-from quadx.demo import DEMO_HOVER, LQR_DT
-from quadx.linearize import design_lqr
+from quadx.demo import DEMO_HOVER, FULL_PLANT_RUNS, LQR_DT, demo_start, full_plant_lines
+from quadx.linearize import LQRController, design_lqr
 from quadx.mpc import NMPC, RTI, LinearMPC, LinearMPCSettings, NMPCSettings, RTISettings, figure8_reference
-from quadx.sim import run_closed_loop, tilted_state
+from quadx.sim import hover_reference, run_closed_loop, tilted_state
 from quadx.tasks import TASK_B
 
 PNGS = ("path_3d.png", "nmpc_states.png", "lqr_states.png", "solve_times.png")
@@ -211,3 +212,58 @@ def test_figure_eight_numbers_are_those_of_the_controllers_flown_directly(demo):
     # the linear model costs tracking accuracy; the full NMPC tracks best
     assert runs["nmpc-figure8"]["rmse_m"] < runs["rti-figure8"]["rmse_m"] < runs["linear-mpc-figure8"]["rmse_m"]
     assert runs["linear-mpc-figure8"]["rmse_m"] < 0.12
+
+
+def test_full_plant_summary_seed_lqr_lost_motor_aware_lqr_recovers(demo):
+    """On the full Crazyflie (72 ms motors, rotor drag) at 100 Hz from the demo's start.
+
+    Oracle: the same two LQRs flown here give the summary's numbers; the seed-model LQR loses
+    the vehicle, the motor-aware one ends within 5 cm (the bar), as its linearised loop predicts.
+    """
+    full_plant = demo["summary"]["full_plant"]
+    full = QuadParams.preset("crazyflie").full()
+    assert full_plant["terms"] == {
+        "tau_m": 0.072,
+        "k_d": 1.02506e-6,
+        "k_z": 7.553e-7,
+        "c_Dx": 0.0,
+        "c_Dy": 0.0,
+        "c_Dz": 0.0,
+    }
+    assert full_plant["motor_states"] and full_plant["dt_s"] == LQR_DT
+    assert list(full_plant["runs"]) == list(FULL_PLANT_RUNS) == ["seed-lqr", "motor-aware-lqr"]
+    duration = demo["summary"]["runs"]["lqr-hover"]["duration_s"]
+    target = hover_reference(DEMO_HOVER)
+    for name, design in (("seed-lqr", QuadParams.preset("crazyflie")), ("motor-aware-lqr", full)):
+        flown = run_closed_loop(
+            full, LQRController(design_lqr(design), reference=target), demo_start(), duration, LQR_DT, reference=target
+        )
+        run = full_plant["runs"][name]
+        assert run["controller_model"] == FULL_PLANT_RUNS[name]
+        assert len(run["final_state"]) == 16
+        np.testing.assert_allclose(run["final_state"], flown.X[-1], rtol=0, atol=1e-12)
+        assert run["final_position_error_m"] == pytest.approx(flown.metrics["final_position_error_m"], rel=1e-12)
+        assert (run["converged"], run["diverged"]) == (flown.converged(), flown.diverged)
+    seed, motor = full_plant["runs"]["seed-lqr"], full_plant["runs"]["motor-aware-lqr"]
+    assert seed["diverged"] and not seed["converged"] and seed["duration_s"] < 3.0
+    assert seed["max_tilt_deg"] > 80.0 and seed["saturation_fraction"] > 0.5
+    assert "Euler singularity" in seed["message"]
+    assert motor["converged"] and not motor["diverged"] and motor["duration_s"] == pytest.approx(duration)
+    assert motor["final_position_error_m"] < 0.05 and motor["saturation_fraction"] < 0.05
+    # the motor-aware loop, linearised on 16 states, predicts the final error to within 30 %
+    lqr = design_lqr(full)
+    e0 = np.r_[demo_start() - np.r_[DEMO_HOVER, np.zeros(9)], np.zeros(4)]
+    predicted = scipy.linalg.expm((lqr.linearization.A - lqr.linearization.B @ lqr.K) * duration) @ e0
+    assert motor["final_position_error_m"] == pytest.approx(np.linalg.norm(predicted[:3]), rel=0.3)
+
+
+def test_full_plant_lines_say_which_lqr_survives(demo):
+    lines = full_plant_lines(demo["summary"])
+    assert lines[0] == "on the full plant (tau_m = 0.072, k_d = 1.02506e-06, k_z = 7.553e-07), hover LQR at 100 Hz:"
+    seed, motor = lines[1].split(), lines[2].split()
+    assert seed[:2] == ["seed-lqr", "diverged:"] and "(theta at the Euler singularity);" in lines[1]
+    assert motor[:5] == ["motor-aware-lqr", "converged,", "final", "error", motor[4]]
+    assert float(motor[4]) == pytest.approx(
+        demo["summary"]["full_plant"]["runs"]["motor-aware-lqr"]["final_position_error_m"], rel=0.06
+    )
+    assert full_plant_lines({"runs": {}}) == []

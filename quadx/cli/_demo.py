@@ -31,7 +31,7 @@ def add_parser(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run ``quadx demo``."""
-    from quadx.demo import run_demo
+    from quadx.demo import full_plant_lines, run_demo
     from quadx.viz import animate_flight, path3d_figure, save_figure, solve_time_figure, trajectory_figure
 
     params = params_from_args(args)
@@ -95,5 +95,6 @@ def run(args: argparse.Namespace) -> int:
         widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
         for row in rows:
             print("  ".join(c.ljust(w) for c, w in zip(row, widths, strict=True)))
+        print("\n".join(full_plant_lines(summary)))
         print(f"wrote {len(files) + 1} files to {out}/", file=sys.stderr)
     return 0
