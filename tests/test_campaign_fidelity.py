@@ -220,3 +220,45 @@ def test_a_wind_velocity_blows_the_full_plant_downwind():
     lqr = LQRController(design_lqr(full), reference=ref)
     held = fly_disturbed(full, lqr, x0, 300, 0.01, reference=ref, disturbance=wind, rng=rng)
     assert not held.diverged and 0.0 < held.X[-1, 0] < 0.5 and abs(held.X[-1, 3]) < 0.05
+
+
+def test_figures_draw_the_flights_and_the_scan():
+    """The viz helpers draw the numbers they are given: errors, rotor speeds, radius per tau_m."""
+    from quadx.sim import run_closed_loop
+    from quadx.viz import model_comparison_figure, motor_lag_figure
+
+    full = CRAZYFLIE.full()
+    ref = hover_reference(DEMO_HOVER)
+    x0 = np.r_[0.2, 0.0, 0.9, np.zeros(9)]
+    runs = {
+        "seed LQR": run_closed_loop(
+            full, LQRController(design_lqr(CRAZYFLIE), reference=ref), x0, 0.5, 0.01, reference=ref
+        ),
+        "motor-aware LQR": run_closed_loop(
+            full, LQRController(design_lqr(full), reference=ref), x0, 0.5, 0.01, reference=ref
+        ),
+    }
+    fig = model_comparison_figure(runs, title="t")
+    top, *rotors = fig.axes
+    assert (top.get_xlabel(), top.get_ylabel(), top.get_yscale()) == ("time t [s]", "position error [m]", "log")
+    labels = [t.get_text() for t in top.get_legend().get_texts()]
+    assert labels == ["seed LQR (not converged)", "motor-aware LQR (not converged)"]  # 0.5 s: still on its way
+    np.testing.assert_allclose(top.get_lines()[1].get_ydata(), runs["motor-aware LQR"].position_error)
+    assert len(rotors) == 2
+    for ax, res in zip(rotors, runs.values(), strict=True):
+        assert ax.get_ylabel() == "rotor speed [rad/s]" and "solid: actual" in ax.get_title()
+        np.testing.assert_allclose(ax.get_lines()[0].get_ydata(), res.X[:, 12])  # Omega_1, the plant's state
+        assert [t.get_text() for t in ax.get_legend().get_texts()] == ["Omega_1", "Omega_2", "Omega_3", "Omega_4"]
+    taus = np.array([0.02, 0.072])
+    radius = {"seed": motor_lag_radius(CRAZYFLIE, taus, dt=0.01)}
+    fig = motor_lag_figure(taus, radius, verdicts={"seed": np.array([True, False])})
+    (ax,) = fig.axes
+    line, ok, lost, bound = ax.get_lines()
+    np.testing.assert_allclose(line.get_xdata(), [20.0, 72.0])
+    np.testing.assert_allclose(line.get_ydata(), radius["seed"])
+    assert list(ok.get_xdata()) == [20.0] and list(lost.get_xdata()) == [72.0] and bound.get_ydata()[0] == 1.0
+    assert ax.get_xlabel() == "motor time constant tau_m [ms]"
+    with pytest.raises(ValueError, match="has 1 values for 2"):
+        motor_lag_figure(taus, {"bad": [1.0]})
+    with pytest.raises(ValueError, match="at least one flight"):
+        model_comparison_figure({})

@@ -55,7 +55,7 @@ def motor_lag_radius(
 ) -> float | np.ndarray:
     """The LQR loop's spectral radius on a plant with motor lag.
 
-    Largest |eigenvalue| of A_d - B_d K (dimensionless; stable below 1), or with ``dt = None``
+    Largest ``|eigenvalue|`` of A_d - B_d K (dimensionless; stable below 1), or with ``dt = None``
     the largest real part of A - B K (1/s; stable below 0).
 
     Parameters
