@@ -24,12 +24,21 @@ def _per_group(report: CampaignReport, getter) -> list[np.ndarray]:
     return out
 
 
+def _ticks(ax, labels: list[str]) -> None:
+    """One tick per sweep point; many or long labels stand upright in a small font."""
+    ax.set_xticks(range(len(labels)))
+    crowded = len(labels) > 12 or sum(len(s) for s in labels) > 80
+    if crowded:
+        ax.set_xticklabels(labels, rotation=90, fontsize=6)
+    else:
+        ax.set_xticklabels(labels, rotation=20 if len(labels) > 4 else 0)
+
+
 def _boxes(ax, data: list[np.ndarray], labels: list[str]) -> None:
     pos = [i for i, d in enumerate(data) if d.size]
     if pos:
         ax.boxplot([data[i] for i in pos], positions=pos, widths=0.5, showfliers=True)
-    ax.set_xticks(range(len(labels)))
-    ax.set_xticklabels(labels, rotation=20 if len(labels) > 4 else 0)
+    _ticks(ax, labels)
     ax.grid(True, axis="y", alpha=0.3)
 
 
@@ -38,8 +47,9 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
 
     Returns the written paths.
 
-    One figure ``summary.<fmt>`` with four panels per sweep value: success rate (%), position
-    RMSE (m), max tilt (deg), controller step time (median and p90 per run, ms); and
+    One figure ``summary.<fmt>`` with four panels per sweep value: success rate and converged
+    fraction (%), position RMSE (m), max tilt (deg), controller step time (median and p90 per
+    run, ms); and
     ``rmse_hist.<fmt>``, the RMSE histogram of each sweep value.
 
     Parameters
@@ -62,18 +72,23 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
     else:
         labels = [g["label"] for g in report.groups]
     axis_name = ", ".join(a.rsplit(".", 1)[-1] for a in report.sweep_axes) or "campaign"
-    fig, axes = new_figure(2, 2, figsize=(11.0, 7.5))
+    tall = len(labels) > 12 or sum(len(s) for s in labels) > 80  # room for upright tick labels
+    fig, axes = new_figure(2, 2, figsize=(11.0, 10.0 if tall else 7.5))
     ax = axes[0, 0]
     rates = [100 * (g["success_rate"] or 0.0) for g in report.groups]
-    ax.bar(range(len(labels)), rates, color="tab:green", width=0.6)
-    for i, g in enumerate(report.groups):
-        ax.text(i, rates[i] + 1, f"{g['succeeded']}/{g['runs']}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(range(len(labels)))
-    ax.set_xticklabels(labels)
-    ax.set_ylim(0, 110)
-    ax.set_ylabel("success rate (%)")
+    conv = [100 * (g["converged_fraction"] or 0.0) for g in report.groups]
+    x = np.arange(len(labels))
+    ax.bar(x - 0.2, rates, color="tab:green", width=0.4, label="flown to the end")
+    ax.bar(x + 0.2, conv, color="tab:blue", width=0.4, label="converged")
+    if len(labels) <= 12:
+        for i, g in enumerate(report.groups):
+            ax.text(i - 0.2, rates[i] + 1, f"{g['succeeded']}/{g['runs']}", ha="center", va="bottom", fontsize=8)
+    _ticks(ax, labels)
+    ax.set_ylim(0, 115)
+    ax.set_ylabel("runs (%)")
     ax.set_xlabel(axis_name)
-    ax.set_title("runs flown to the end")
+    ax.set_title("runs flown to the end and converged")
+    ax.legend(loc="upper right", fontsize=8, framealpha=0.9)
     ax = axes[0, 1]
     _boxes(ax, _per_group(report, lambda m: m.get("rmse_m")), labels)
     ax.set_ylabel("position RMSE (m)")
@@ -100,8 +115,7 @@ def report_figures(report: CampaignReport, directory: str | Path, *, fmt: str = 
     if any(fallbacks):
         for i, n in enumerate(fallbacks):
             ax.annotate(f"{n} fallbacks", (i, 1.0), xycoords=("data", "axes fraction"), ha="center", va="top")
-    ax.set_xticks(x)
-    ax.set_xticklabels(labels)
+    _ticks(ax, labels)
     values = np.concatenate([d for d in med + p90 if d.size]) if any(d.size for d in med + p90) else np.ones(1)
     if values.min() > 0 and values.max() / values.min() > 30:  # log only when it spans decades
         ax.set_yscale("log")
