@@ -262,3 +262,33 @@ def test_figures_draw_the_flights_and_the_scan():
         motor_lag_figure(taus, {"bad": [1.0]})
     with pytest.raises(ValueError, match="at least one flight"):
         model_comparison_figure({})
+
+
+def test_swept_drag_terms_reach_the_full_plant_only():
+    """``vehicle.k_d`` etc. replace the preset's terms; a seed plant carries them recorded but off."""
+    spec = spec_from_dict(
+        {
+            "vehicle": {"preset": "crazyflie", "plant_model": "full", "tau_m": 0.0},
+            "sweep": {"vehicle.k_d": [0.0, 2e-6], "vehicle.c_Dx": [0.0, 0.01]},
+        }
+    )
+    for run in spec.runs():
+        check_config(run.config)
+        plant = plant_params(run.config["vehicle"])
+        assert (plant.k_d, plant.c_Dx, plant.tau_m) == (run.sweep["vehicle.k_d"], run.sweep["vehicle.c_Dx"], 0.0)
+        assert not plant.has_motor_states and plant.has_physical_terms  # k_z stays the preset's
+        seed = controller_params(run.config["vehicle"])
+        assert seed.terms == "seed" and not seed.has_physical_terms and seed.k_d == plant.k_d
+    # the physics reaches the flight: coasting forward at 1 m/s on hover speeds, drag slows it
+    x0 = np.r_[0.0, 0.0, 1.0, 1.0, 0.0, np.zeros(7)]
+    speed = {}
+    for run in spec.runs():
+        cfg = copy.deepcopy(run.config)
+        cfg["simulation"].update(x0=x0.tolist(), steps=20)
+        cfg["controller"] = {"name": "open-loop", "settings": {}}
+        rec = execute_run(type(run)(run.run_id, run.point, run.sample, run.sweep, cfg, run.seed), keep_trajectory=True)
+        assert rec["status"] == "ok", rec["error"]
+        speed[run.sweep["vehicle.k_d"], run.sweep["vehicle.c_Dx"]] = rec["arrays"]["X"][-1, 3]
+    assert speed[0.0, 0.0] == pytest.approx(1.0, abs=1e-9)  # no in-plane drag: it coasts
+    assert speed[2e-6, 0.0] < 1.0 and speed[0.0, 0.01] < 1.0
+    assert speed[2e-6, 0.01] < min(speed[2e-6, 0.0], speed[0.0, 0.01])
