@@ -262,13 +262,10 @@ def check_vehicle(vehicle: Mapping[str, Any]) -> None:
     bad = set(vehicle) - _VEHICLE_KEYS
     if bad:
         raise _err("vehicle", f"unknown keys {sorted(bad)}; known: {sorted(_VEHICLE_KEYS - {'params_toml'})}")
-    for key in _MODEL_KEYS:
-        if vehicle.get(key, "seed") not in MODEL_NAMES:
-            raise _err("vehicle", f"{key} must be one of {MODEL_NAMES}, got {vehicle[key]!r}")
     for key in TERM_NAMES:
         if key in vehicle:
             _number(vehicle, key, "vehicle", 0.0)
-    plant, design = plant_params(vehicle), controller_params(vehicle)
+    plant, design = plant_params(vehicle), controller_params(vehicle)  # each checks its model's name
     if design.has_motor_states and not plant.has_motor_states:
         raise _err(
             "vehicle",
