@@ -177,12 +177,22 @@ def test_bad_swept_model_is_named_before_any_run_flies(raw):
     assert MODEL_NAMES == ("seed", "full")
 
 
-def test_full_model_mpc_and_seed_plant_wind_velocity_are_refused(raw):
-    nmpc = _small(raw, {})
-    nmpc["controller"] = {"name": "nmpc"}
-    nmpc["vehicle"]["controller_model"] = "full"
-    with pytest.raises(ParameterError, match=r"controller_model = 'full' is available for lqr, dlqr, open-loop"):
-        check_config(spec_from_dict(nmpc).runs()[0].config)
+def test_nmpc_with_the_full_prediction_model_recovers_where_the_seed_prediction_flips(raw):
+    """The NMPC (20 Hz, N = 20) from the demo's start on the full plant, predicting with either model."""
+    data = _small(raw, {"vehicle.controller_model": ["seed", "full"]})
+    data["controller"] = {"name": "nmpc", "settings": {"N": 20}}
+    data["simulation"].update(dt=0.05, duration=3.0)
+    recs = {}
+    for run in spec_from_dict(data).runs():
+        check_config(run.config)
+        recs[run.sweep["vehicle.controller_model"]] = execute_run(run)
+    seed, full = recs["seed"], recs["full"]
+    assert seed["status"] == "diverged" and seed["metrics"]["max_tilt_deg"] > 90.0 and "singularity" in seed["message"]
+    assert full["status"] == "ok" and full["metrics"]["converged"], full["error"]
+    assert full["metrics"]["final_position_error_m"] < 1e-3 and full["metrics"]["fallbacks"] == 0
+
+
+def test_seed_plant_wind_velocity_is_refused(raw):
     windy = _small(raw, {})
     windy["vehicle"]["plant_model"] = "seed"
     windy["disturbance"] = {"wind_velocity_m_s": [3.0, 0.0, 0.0]}

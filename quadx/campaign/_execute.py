@@ -9,8 +9,9 @@ flight), flies it and returns a plain record; an exception becomes a record with
 The plant is the ``[vehicle]`` with its physical terms on or off as ``plant_model`` says
 (``"full"`` or ``"seed"``, the default), the controller is designed on the same vehicle with
 ``controller_model``'s terms: e.g. the seed LQR or the motor-aware LQR (16 states) flown on the
-plant with motor lag. A plant with motor states starts its rotor speeds at the hover speed; a
-seed-model controller sees its first 12 states.
+plant with motor lag, or the NMPC predicting with the seed or the full (16-state) model. A plant
+with motor states starts its rotor speeds at the hover speed; a seed-model controller sees its
+first 12 states, a full-model one all 16 (the actual rotor speeds from the plant state).
 
 Controllers (``[controller] name``, options in ``[controller.settings]``):
 
@@ -48,9 +49,6 @@ from quadx.params import QuadParams
 from quadx.sim import SUMMARY_METRICS, Controller, Reference, run_closed_loop
 
 __all__ = ["build_controller", "build_reference", "check_config", "execute_run", "initial_state"]
-
-#: Controllers that can be designed on the full model (``[vehicle] controller_model = "full"``).
-FULL_MODEL_CONTROLLERS: tuple[str, ...] = ("lqr", "dlqr", "open-loop")
 
 #: Metrics kept in each run's record (those of :func:`quadx.sim.closed_loop_metrics`).
 _METRICS = (*SUMMARY_METRICS, "failures", "diverged", "duration_s")
@@ -186,11 +184,6 @@ def check_config(config: Mapping[str, Any]) -> None:
     build_reference(config["reference"])
     table = config["controller"]
     name, settings = table.get("name", "lqr"), dict(table.get("settings", {}))
-    if config["vehicle"].get("controller_model", "seed") == "full" and name not in FULL_MODEL_CONTROLLERS:
-        raise ParameterError(
-            f"campaign spec [vehicle]: controller_model = 'full' is available for {', '.join(FULL_MODEL_CONTROLLERS)}; "
-            f"{name!r} predicts with the seed model only (use controller_model = 'seed')"
-        )
     wind = config["disturbance"].get("wind_velocity_m_s", (0.0, 0.0, 0.0))
     if any(wind) and not plant_params(config["vehicle"]).has_physical_terms:
         raise ParameterError(
