@@ -102,8 +102,8 @@ def test_small_sweep_seed_lqr_lost_at_72_ms_motor_aware_holds(raw, tmp_path):
     assert seed_ok["status"] == "ok" and seed_ok["metrics"]["converged"]
     assert seed_ok["metrics"]["final_position_error_m"] < 1e-3
     assert seed_lost["status"] == "diverged" and not seed_lost["metrics"]["converged"]
-    assert seed_lost["metrics"]["max_tilt_deg"] > 90.0  # it flips over
-    assert seed_lost["metrics"]["saturation_fraction"] > 0.5
+    assert "flipped over" in seed_lost["message"]  # the run ends at the last state before
+    assert seed_lost["metrics"]["max_tilt_deg"] > 60.0 and seed_lost["metrics"]["saturation_fraction"] > 0.5
     for rec in (motor_02, motor_72):  # the bar: final error <= 5 cm at 100 Hz
         assert rec["status"] == "ok" and rec["metrics"]["converged"]
         assert rec["metrics"]["final_position_error_m"] < 1e-3
@@ -150,7 +150,9 @@ def test_the_simulation_agrees_with_the_linear_limit_on_either_side(raw):
     recs = {run.sweep["vehicle.tau_m"]: execute_run(run) for run in spec.runs()}
     assert motor_lag_radius(CRAZYFLIE, below, dt=0.01) < 1.0 < motor_lag_radius(CRAZYFLIE, above, dt=0.01)
     assert recs[below]["metrics"]["converged"] and recs[below]["metrics"]["final_position_error_m"] < 1e-3
-    assert not recs[above]["metrics"]["converged"] and recs[above]["metrics"]["final_position_error_m"] > 1.0
+    assert recs[below]["status"] == "ok"
+    assert recs[above]["status"] == "diverged" and "flipped over" in recs[above]["message"]
+    assert not recs[above]["metrics"]["converged"] and recs[above]["metrics"]["final_position_error_m"] > 0.3
 
 
 @pytest.mark.parametrize(
@@ -187,7 +189,8 @@ def test_nmpc_with_the_full_prediction_model_recovers_where_the_seed_prediction_
         check_config(run.config)
         recs[run.sweep["vehicle.controller_model"]] = execute_run(run)
     seed, full = recs["seed"], recs["full"]
-    assert seed["status"] == "diverged" and seed["metrics"]["max_tilt_deg"] > 90.0 and "singularity" in seed["message"]
+    assert seed["status"] == "diverged" and "flipped over" in seed["message"]
+    assert seed["metrics"]["max_tilt_deg"] > 45.0
     assert full["status"] == "ok" and full["metrics"]["converged"], full["error"]
     assert full["metrics"]["final_position_error_m"] < 1e-3 and full["metrics"]["fallbacks"] == 0
 

@@ -246,8 +246,8 @@ def test_full_plant_summary_seed_lqr_lost_motor_aware_lqr_recovers(demo):
         assert (run["converged"], run["diverged"]) == (flown.converged(), flown.diverged)
     seed, motor = full_plant["runs"]["seed-lqr"], full_plant["runs"]["motor-aware-lqr"]
     assert seed["diverged"] and not seed["converged"] and seed["duration_s"] < 3.0
-    assert seed["max_tilt_deg"] > 80.0 and seed["saturation_fraction"] > 0.5
-    assert "Euler singularity" in seed["message"]
+    assert seed["max_tilt_deg"] > 80.0 and seed["saturation_fraction"] > 0.5  # the last state before the flip
+    assert "flipped over" in seed["message"]
     assert motor["converged"] and not motor["diverged"] and motor["duration_s"] == pytest.approx(duration)
     assert motor["final_position_error_m"] < 0.05 and motor["saturation_fraction"] < 0.05
     # the motor-aware loop, linearised on 16 states, predicts the final error to within 30 %
@@ -261,7 +261,7 @@ def test_full_plant_lines_say_which_lqr_survives(demo):
     lines = full_plant_lines(demo["summary"])
     assert lines[0] == "on the full plant (tau_m = 0.072, k_d = 1.02506e-06, k_z = 7.553e-07), hover LQR at 100 Hz:"
     seed, motor = lines[1].split(), lines[2].split()
-    assert seed[:2] == ["seed-lqr", "diverged:"] and "(theta at the Euler singularity);" in lines[1]
+    assert seed[:2] == ["seed-lqr", "diverged:"] and "(flipped over: tilt past 90 deg);" in lines[1]
     assert motor[:5] == ["motor-aware-lqr", "converged,", "final", "error", motor[4]]
     assert float(motor[4]) == pytest.approx(
         demo["summary"]["full_plant"]["runs"]["motor-aware-lqr"]["final_position_error_m"], rel=0.06

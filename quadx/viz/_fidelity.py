@@ -160,7 +160,7 @@ def motor_lag_figure(
         Logarithmic y axis.
     verdicts : mapping, optional
         Label -> booleans at ``tau_m`` (n,): True (converged) drawn as a filled circle, False
-        (lost) as an ``x``, on that label's line.
+        (not converged) as an ``x``, on that label's line.
     title : str, optional
         The figure's title.
     """
@@ -182,7 +182,7 @@ def motor_lag_figure(
         ax.set_yscale("log")
     ax.set(xlabel="motor time constant tau_m [ms]", ylabel=ylabel)
     if verdicts is not None:
-        ax.set_title("o: converged in flight, x: lost", fontsize="small")
+        ax.set_title("o: converged in flight, x: not converged (lost, or still off)", fontsize="small")
     ax.legend(loc="best")
     if title:
         fig.suptitle(title)
