@@ -202,3 +202,25 @@ def test_cli_plant_and_controller_models(capsys):
 def test_cli_refuses_a_full_controller_on_a_seed_plant(capsys):
     assert main(["simulate", "--controller-model", "full", "--duration", "1"]) == 2
     assert "--plant-model full" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("tau_m", [0.031, 0.0325, 0.045])
+def test_motor_aware_continuous_design_at_any_time_constant(full, tau_m):
+    """Unscaled, SciPy's Schur reordering fails for these lags; scaled, the gain solves the CARE."""
+    res = design_lqr(full.with_(tau_m=tau_m))
+    A, B, Q, R = res.linearization.A, res.linearization.B, res.Q, res.R
+    S, K = res.S, res.K
+    residual = A.T @ S + S @ A - S @ B @ np.linalg.solve(R, B.T @ S) + Q
+    assert np.abs(residual).max() <= 1e-8 * np.abs(A.T @ S).max()
+    np.testing.assert_allclose(K, np.linalg.solve(R, B.T @ S), rtol=1e-9, atol=1e-12 * np.abs(K).max())
+    assert np.linalg.eigvals(A - B @ K).real.max() < 0.0
+
+
+@pytest.mark.parametrize("dt", [None, DT])
+def test_scaled_riccati_equals_the_plain_one_where_both_solve(full, dt):
+    import control
+
+    res = design_lqr(full, dt=dt)
+    K, S, _ = (control.lqr if dt is None else control.dlqr)(res.sys, res.Q, res.R)
+    np.testing.assert_allclose(res.K, K, rtol=1e-8, atol=1e-10 * np.abs(K).max())
+    np.testing.assert_allclose(res.S, S, rtol=1e-7, atol=1e-10 * np.abs(S).max())

@@ -259,6 +259,33 @@ class LQRResult:
         }
 
 
+def _scaled_lqr(
+    A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *, discrete: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``control.lqr``/``dlqr`` solved in Bryson-scaled coordinates, mapped back.
+
+    With ``x = Dx z``, ``u = Du w`` and ``Dx = diag(Q)^(-1/2)``, ``Du = diag(R)^(-1/2)`` (the
+    allowed deviations), the Riccati equation of ``(Dx^-1 A Dx, Dx^-1 B Du, Dx Q Dx, Du R Du)``
+    has unit-scale weights; its gain ``Kz`` gives ``K = Du Kz Dx^-1`` and ``S = Dx^-1 Sz Dx^-1``,
+    the same closed-loop poles. The motor-augmented model needs it: rotor speeds near 2000 rad/s
+    beside angles of a radian spread the unscaled pair over so many decades that SciPy's
+    Schur reordering fails for some motor time constants.
+    """
+
+    def scale(W: np.ndarray) -> np.ndarray:
+        d = np.diag(W).copy()
+        return np.where(d > 0.0, 1.0 / np.sqrt(np.where(d > 0.0, d, 1.0)), 1.0)
+
+    dx, du = scale(Q), scale(R)
+    Az = A * dx[None, :] / dx[:, None]
+    Bz = B * du[None, :] / dx[:, None]
+    Qz, Rz = Q * np.outer(dx, dx), R * np.outer(du, du)
+    Kz, Sz, E = (control.dlqr if discrete else control.lqr)(Az, Bz, Qz, Rz)
+    K = np.asarray(Kz) * du[:, None] / dx[None, :]
+    S = np.asarray(Sz) / np.outer(dx, dx)
+    return K, S, np.asarray(E)
+
+
 def design_lqr(
     params: QuadParams,
     *,
@@ -272,7 +299,9 @@ def design_lqr(
 ) -> LQRResult:
     """LQR at hover on the exact linearisation.
 
-    Through ``control.lqr`` (continuous) or ``control.dlqr`` (discrete, zero-order hold).
+    Through ``control.lqr`` (continuous) or ``control.dlqr`` (discrete, zero-order hold); with
+    motor states the Riccati equation is solved in Bryson-scaled coordinates and mapped back
+    (same gain, well conditioned for every motor time constant).
 
     Parameters
     ----------
@@ -339,12 +368,11 @@ def design_lqr(
         raise ParameterError("state weight Q must be positive semidefinite")
 
     sys = lin.state_space(dt)
-    if dt is None:
-        K, S, E = control.lqr(sys, Qm, Rm)
-        A = lin.A
+    A = lin.A if dt is None else np.asarray(sys.A)
+    if names_x == STATE_NAMES:
+        K, S, E = (control.lqr if dt is None else control.dlqr)(sys, Qm, Rm)
     else:
-        K, S, E = control.dlqr(sys, Qm, Rm)
-        A = np.asarray(sys.A)
+        K, S, E = _scaled_lqr(A, np.asarray(sys.B), Qm, Rm, discrete=dt is not None)
     weights = {
         "rule": "bryson" if Q is None and R is None else "bryson+override",
         "max_deviation": {**dev_x, **dev_u},
