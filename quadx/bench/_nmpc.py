@@ -1,27 +1,47 @@
-"""NMPC benchmarks: ``nmpc-ipopt/task-a``, ``nmpc-ipopt/task-b``, ``nmpc-opti-baseline/task-b``.
+"""NMPC benchmarks: ``nmpc-{ipopt,fatrop,sqp}/task-{a,b}``, ``nmpc-opti-baseline/task-b``.
 
 The problems are :mod:`quadx.tasks`' (task A, point to point; task B, the figure-eight; the
 same weights, horizon, plant and RMSE for both, as ``benchmarks/README.md`` describes them).
+``nmpc-<solver>`` is the NMPC with :attr:`NMPCSettings.solver` = ``<solver>``: IPOPT (the
+default), FATROP, the Gauss-Newton SQP with HPIPM.
 
-``median_ms`` etc. are the wall times of the IPOPT call (``StepRecord.solve_s``); the whole
-controller call (reference sampling, warm-start shift, bookkeeping) is ``call_median_ms``. The
-baseline is a plain ``casadi.Opti`` script of the same problem (MX graph, no ``expand``,
-primal warm start), run in the same process; task B's ``baselines`` add our NLP with CasADi's
-whole-NLP derivatives in its virtual machine, and FATROP (:class:`FatropNMPC`).
+``median_ms`` etc. are the wall times of the solver call (``StepRecord.solve_s``); the whole
+controller call (reference sampling, warm-start shift, bookkeeping) is ``call_median_ms``.
+
+The comparator of ``nmpc-ipopt/task-b``, run in the same process right after it
+(``baselines``, and ``ratio_vs_tuned_nlpsol`` = our median / its median), is
+:class:`TunedNlpsolNMPC`: the same NLP as an expert writes it for ``casadi.nlpsol`` and IPOPT
+-- SX graph, the whole NLP and CasADi's derivatives of it generated as C and compiled
+(``generate_dependencies``, ``-O1``, loaded by ``nlpsol`` from the library), primal and dual
+warm start from the shifted solution with ``warm_start_init_point``, bound pushes of 1e-9 and
+``mu_init`` 1e-6 (the fastest of 1e-2 .. 1e-8 on task B), output off -- but IPOPT's linear
+algebra and scaling at their defaults and CasADi's derivatives of the whole NLP. Also there:
+our NLP with CasADi's whole-NLP derivatives in its virtual machine. ``nmpc-opti-baseline/task-b``
+is a plain ``casadi.Opti`` script of the same problem (MX graph, no ``expand``, primal warm
+start).
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
+import hashlib
+import os
+import subprocess
+import tempfile
 import time
 from collections.abc import Callable
+from pathlib import Path
 from typing import TypeVar
 
 import casadi as ca
 import numpy as np
 
 from quadx.bench._registry import register, register_tasks
+from quadx.compile_cache import cache_dir, find_compiler
+from quadx.errors import CompileError
 from quadx.model import build_model, fold_params, make_step
-from quadx.mpc import NMPC, NMPCSettings, sample_reference
+from quadx.mpc import NMPC, NMPCSettings, build_shooting_nlp, sample_reference
 from quadx.params import QuadParams
 from quadx.sim import StepRecord, run_closed_loop
 from quadx.tasks import TASK_B, TASKS
@@ -62,25 +82,34 @@ def _figures(params: QuadParams, controller, reference, x0: np.ndarray, steps: i
     calls = [r.extra["call_s"] for r in recs if "call_s" in r.extra]
     if calls:
         figures["call_median_ms"] = float(np.median(calls) * 1e3)
+    qp = [r.extra["qp_iterations"] for r in recs if "qp_iterations" in r.extra]
+    if qp:
+        figures["mean_qp_iterations"] = float(np.mean(qp))
+        figures["line_search_steps"] = int(sum(r.extra["line_search_steps"] for r in recs))
     return figures
 
 
-def _nmpc_task(name: str, quick: bool = False) -> dict:
+def _nmpc_task(name: str, quick: bool = False, *, solver: str = "ipopt") -> dict:
     params, reference, x0, steps = _task(name, quick)
-    mpc, build_s = _timed(lambda: NMPC(params, reference, settings=TASKS[name].nmpc_settings(), fallback="lqr"))
+    settings = dataclasses.replace(TASKS[name].nmpc_settings(), solver=solver)
+    mpc, build_s = _timed(lambda: NMPC(params, reference, settings=settings, fallback="lqr"))
     figures = _figures(params, mpc, reference, x0, steps)
-    figures.update(build_s=build_s, compiled=mpc.ocp.compiled)
-    if name == "b":
+    figures.update(build_s=build_s, compiled=mpc.compiled)
+    if name == "b" and solver == "ipopt":
+        tuned, tuned_build_s = _timed(lambda: TunedNlpsolNMPC(params, reference, settings=TASK_B.nmpc_settings()))
+        expert = _figures(params, tuned, reference, x0, steps)
         plain = NMPC(params, reference, settings=NMPCSettings(**_plain_fields()))
         base = _figures(params, plain, reference, x0, steps)
-        fatrop = _figures(params, FatropNMPC(params, reference, TASK_B.nmpc_settings()), reference, x0, steps)
+        figures["ratio_vs_tuned_nlpsol"] = figures["median_ms"] / expert["median_ms"]
         figures["baselines"] = {
+            "tuned_nlpsol_median_ms": expert["median_ms"],
+            "tuned_nlpsol_p90_ms": expert["p90_ms"],
+            "tuned_nlpsol_mean_iterations": expert["mean_iterations"],
+            "tuned_nlpsol_rmse_m": expert["rmse_m"],
+            "tuned_nlpsol_fallbacks": expert["fallbacks"],
+            "tuned_nlpsol_build_s": tuned_build_s,
             "nlpsol_sx_whole_nlp_derivatives_vm_median_ms": base["median_ms"],
             "nlpsol_sx_whole_nlp_derivatives_vm_mean_iterations": base["mean_iterations"],
-            "fatrop_median_ms": fatrop["median_ms"],
-            "fatrop_mean_iterations": fatrop["mean_iterations"],
-            "fatrop_rmse_m": fatrop["rmse_m"],
-            "fatrop_fallbacks": fatrop["fallbacks"],
         }
     return figures
 
@@ -99,40 +128,118 @@ def _plain_fields() -> dict:
     }
 
 
-# Per task: the per-step IPOPT time, iterations, RMSE, fallbacks.
+# Per solver and task: the per-step solve time, iterations, RMSE, fallbacks.
 register_tasks("nmpc-ipopt", _nmpc_task, TASKS)
+register_tasks("nmpc-fatrop", functools.partial(_nmpc_task, solver="fatrop"), TASKS)
+register_tasks("nmpc-sqp", functools.partial(_nmpc_task, solver="sqp"), TASKS)
+
+#: IPOPT options of the tuned baseline: warm start as IPOPT's documentation describes it,
+#: everything else at IPOPT's defaults (MUMPS with its scaling, gradient-based NLP scaling).
+TUNED_IPOPT_WARM = {
+    "print_level": 0,
+    "sb": "yes",
+    "warm_start_init_point": "yes",
+    "warm_start_bound_push": 1e-9,
+    "warm_start_bound_frac": 1e-9,
+    "warm_start_slack_bound_push": 1e-9,
+    "warm_start_slack_bound_frac": 1e-9,
+    "warm_start_mult_bound_push": 1e-9,
+    "mu_init": 1e-6,
+}
+#: Compiler flags of the baseline's generated NLP (5.8 MB of C; -O1 builds in about 20 s).
+TUNED_FLAGS = ("-O1", "-march=native")
 
 
-class FatropNMPC(NMPC):
-    """The same NMPC solved by FATROP (CasADi's structure-exploiting interior point), a baseline.
+#: The Functions ``nlpsol`` with IPOPT evaluates, besides the NLP itself.
+_NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l", "nlp_grad")
 
-    FATROP detects the stage structure itself (``structure_detection: auto``) and needs the
-    gap-closing rows as x_{k+1} - F(x_k, u_k), so those rows are negated; its derivatives are
-    CasADi's, evaluated in the virtual machine (``expand``). Warm start: the NMPC's shifted
-    primal-dual point, with ``mu_init`` 1e-6 (FATROP has no ``warm_start_init_point``).
+
+def compiled_nlp_library(solver: ca.Function, *, flags: tuple[str, ...] = TUNED_FLAGS) -> Path:
+    """The C of an ``nlpsol``'s NLP Functions, compiled and cached.
+
+    What ``Function.generate_dependencies`` writes: the NLP and the derivative Functions the
+    solver made (:data:`_NLP_FUNCTIONS`), in one source.
+
+    Parameters
+    ----------
+    solver : casadi.Function
+        An ``nlpsol`` Function.
+    flags : tuple of str
+        Compiler flags (``-fPIC -shared`` are added).
+
+    Returns
+    -------
+    pathlib.Path
+        The shared library, in the compile cache, keyed by the source, compiler and flags.
+
+    Raises
+    ------
+    CompileError
+        No C compiler, or it failed.
+    """
+    compiler = find_compiler()
+    if compiler is None:
+        raise CompileError("no C compiler found (set $CC or install gcc)")
+    cg = ca.CodeGenerator("nlp.c", {"with_header": False})
+    cg.add(solver.oracle())
+    for name in _NLP_FUNCTIONS:
+        cg.add(solver.get_function(name))
+    source = cg.dump()
+    key = hashlib.sha256("\0".join([source, *compiler, " ".join(flags), ca.__version__]).encode())
+    root = cache_dir()
+    root.mkdir(parents=True, exist_ok=True)
+    lib = root / f"{solver.name()}-nlp-{key.hexdigest()[:20]}.so"
+    if lib.is_file():
+        return lib
+    with tempfile.TemporaryDirectory(dir=root, prefix=".build-") as tmp:
+        src = Path(tmp) / "nlp.c"
+        src.write_text(source)
+        out = Path(tmp) / "lib.so"
+        cmd = [compiler[0], "-fPIC", "-shared", *flags, str(src), "-o", str(out), "-lm"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise CompileError(f"{' '.join(cmd)} failed:\n{proc.stderr[-4000:]}")
+        os.replace(out, lib)
+    return lib
+
+
+class TunedNlpsolNMPC(NMPC):
+    """Task B's NMPC as an expert writes it for ``nlpsol`` + IPOPT: the comparator of ``nmpc-ipopt``.
+
+    The same NLP (SX, :func:`quadx.mpc.build_shooting_nlp`) without our per-interval derivative
+    Functions: CasADi's derivatives of the whole NLP, generated as C with the NLP and compiled
+    (:func:`compiled_nlp_library`), ``nlpsol`` loading them from the library. The same shifted
+    primal-dual warm start as :class:`quadx.mpc.NMPC` (states, inputs, ``lam_x``, ``lam_g``),
+    with :data:`TUNED_IPOPT_WARM`; cold solves at IPOPT's defaults.
 
     Parameters
     ----------
     params : QuadParams
         The vehicle.
     reference : callable
-        ``reference(t) -> x_ref`` with ``sample``.
+        What to track.
     settings : NMPCSettings
-        Horizon, weights, tolerance.
+        The problem and ``tol`` (its IPOPT speed options are not used).
     """
 
-    def __init__(self, params: QuadParams, reference, settings: NMPCSettings) -> None:
-        super().__init__(params, reference, settings=settings)
-        g = self.ocp.nlp["g"]
-        nlp = {**self.ocp.nlp, "g": ca.vertcat(g[:12], -g[12:])}
-        opts = {
-            "structure_detection": "auto",
-            "equality": [True] * self.ocp.n_g,
-            "expand": True,
-            "print_time": False,
-            "fatrop": {"print_level": 0, "tol": settings.tol, "mu_init": 1e-6},
-        }
-        self._cold = self.solver = ca.nlpsol("nmpc_fatrop", "fatrop", nlp, opts)
+    def __init__(self, params: QuadParams, reference, *, settings: NMPCSettings) -> None:
+        super().__init__(params, reference, settings=dataclasses.replace(settings, block_derivatives=False))
+
+    def _build(self) -> None:
+        settings = self.settings
+        self.ocp = build_shooting_nlp(self.params, settings, self.Q_e)
+        base = {"print_time": False, "error_on_fail": False}
+        ipopt = {"tol": settings.tol, "max_iter": settings.max_iter}
+        proto = ca.nlpsol("nmpc_tuned", "ipopt", self.ocp.nlp, {**base, "ipopt": ipopt})
+        lib = str(compiled_nlp_library(proto))
+        self._cold = ca.nlpsol(
+            "nmpc_tuned_cold", "ipopt", lib, {**base, "ipopt": {**ipopt, "print_level": 0, "sb": "yes"}}
+        )
+        self.solver = ca.nlpsol("nmpc_tuned", "ipopt", lib, {**base, "ipopt": {**ipopt, **TUNED_IPOPT_WARM}})
+        self._g_sign = None
+        self._lbw, self._ubw = ca.DM(self.ocp.lbw), ca.DM(self.ocp.ubw)
+        self._zero_g = ca.DM.zeros(self.ocp.n_g, 1)
+        self._zero_w = ca.DM.zeros(self.ocp.n_w, 1)
 
 
 class OptiNMPC:
@@ -142,8 +249,10 @@ class OptiNMPC:
     ----------
     params : QuadParams
         The vehicle.
-    reference, settings
-        As :class:`FatropNMPC` (``settings.Q_e`` required).
+    reference : callable
+        What to track.
+    settings : NMPCSettings
+        The problem and ``tol`` (``settings.Q_e`` required).
     """
 
     def __init__(self, params: QuadParams, reference, settings: NMPCSettings) -> None:

@@ -129,8 +129,13 @@ class HpipmOCP:
         Stationarity, equality, inequality and complementarity tolerance.
     iter_max : int
         Iteration limit.
-    warm_start : bool
-        Start from the previous solution.
+    warm_start : bool or int
+        Start from the previous solution: ``True`` (1) its primal part, ``2`` primal and dual.
+
+    Attributes
+    ----------
+    pi : numpy.ndarray, shape (nx N,)
+        The dynamics multipliers pi_0 .. pi_{N-1} of the last solve, stage after stage.
     """
 
     def __init__(
@@ -149,7 +154,7 @@ class HpipmOCP:
         mode: str = "speed_abs",
         tol: float = 1e-4,
         iter_max: int = 50,
-        warm_start: bool = True,
+        warm_start: bool | int = True,
     ) -> None:
         lib = _library()
         if lib is None:
@@ -233,14 +238,23 @@ class HpipmOCP:
             self._qp,
         )  # fmt: skip
         spare = _ptrs([sd] * (N + 1))
+        #: The dynamics multipliers pi_0 .. pi_{N-1} (nx each) of the last solve.
+        self.pi = np.zeros(nx * N)
+        pd = self.pi.ctypes.data
         self._get_args = (
             self._sol,
             _ptrs([wd + (nz * k + nx) * _D for k in range(N)] + [self._dummy_u.ctypes.data]),  # u
             _ptrs([wd + nz * k * _D for k in range(N + 1)]),  # x
-            *([spare] * 9),  # ls, us, pi, lam_lb, lam_ub, lam_lg, lam_ug, lam_ls, lam_us (unused)
-        )
+            spare, spare,  # ls, us (unused)
+            _ptrs([pd + nx * k * _D for k in range(N)] + [sd]),  # pi
+            *([spare] * 6),  # lam_lb, lam_ub, lam_lg, lam_ug, lam_ls, lam_us (unused)
+        )  # fmt: skip
         self._status, self._iter = ctypes.c_int(0), ctypes.c_int(0)
         self.last_set_s = self.last_solve_s = 0.0
+
+    def set_warm_start(self, level: int) -> None:
+        """Start the next solves from nothing (0), the previous primal (1) or primal-dual (2) solution."""
+        self._lib.d_ocp_qp_ipm_arg_set_warm_start(ctypes.byref(ctypes.c_int(int(level))), self._arg)
 
     def reset_guess(self) -> None:
         """Forget the previous solution (the next solve starts from zero instead)."""

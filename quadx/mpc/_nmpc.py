@@ -1,34 +1,49 @@
-"""Nonlinear MPC with IPOPT: built once, warm-started, and surviving failed solves.
+"""Nonlinear MPC: built once, warm-started, solved by IPOPT, FATROP or an SQP, surviving failed solves.
 
 Each call solves the multiple-shooting NLP of :mod:`quadx.mpc._ocp` for the current state and
-the reference sampled at ``t + j dt`` (j = 0..N), and returns the first rotor command. The
-NLP and its two IPOPT solvers (cold, and warm with a tiny initial barrier parameter) are made
-once in the constructor; a step only fills the parameter vector and calls the solver.
+the reference sampled at ``t + j dt`` (j = 0..N), and returns the first rotor command. The NLP
+and its solver are made once in the constructor; a step only fills the parameter vector and
+calls the solver. The solver is :attr:`NMPCSettings.solver`'s:
 
-Warm start: the previous solution's states, inputs and *both* multiplier vectors (``lam_x``,
-``lam_g``) are shifted by one interval; the first state is replaced by the measured one and
-the new last state is the step model applied to the last one.
+- ``"ipopt"`` (default): IPOPT (MUMPS) through ``casadi.nlpsol``, two instances (cold, and warm
+  with a tiny initial barrier parameter), with per-interval compiled derivatives;
+- ``"fatrop"``: FATROP through ``casadi.nlpsol`` (:mod:`quadx.mpc._fatrop`);
+- ``"sqp"``: the Gauss-Newton SQP with HPIPM QPs and a merit line search
+  (:mod:`quadx.mpc._sqp`), the RTI iterated to convergence.
+
+All three reach the same optimum of the same NLP (to their tolerance).
+
+Warm start: the previous solution's states and inputs (and, for the interior points, *both*
+multiplier vectors ``lam_x``, ``lam_g``) are shifted by one interval; the first state is
+replaced by the measured one and the new last state is the step model applied to the last one.
+The SQP also warm-starts HPIPM from its previous QP solution.
 
 The step around the solve (reference window, yaw, feasibility check, fallback chain, clipping,
 record) is :class:`quadx.mpc._step.MPCStep`'s, shared with the RTI and the linear MPC. A solve
-that does not converge (or raises) falls back to the previous plan shifted by the steps since it
-was made, then to the fallback controller (by default the LQR), else to hover; each fallback is
-recorded and counted, the run goes on.
+that does not converge (or raises) is logged at WARNING and falls back to the previous plan
+shifted by the steps since it was made, then to the fallback controller (by default the LQR),
+else to hover; each fallback is recorded and counted, the run goes on.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 import time
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
+from quadx.mpc._fatrop import fatrop_signs, fatrop_solver
 from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
 from quadx.mpc._settings import NMPCSettings
+from quadx.mpc._sqp import SQPSolver
 from quadx.mpc._step import ShootingStep, SolveOutcome, shooting_cold_guess, shooting_inputs
 
 __all__ = ["NMPC", "ipopt_options"]
+
+log = logging.getLogger(__name__)
 
 #: IPOPT statuses after which the returned iterate is still a good place to continue from.
 _RESUMABLE = frozenset({"Maximum_Iterations_Exceeded", "Maximum_WallTime_Exceeded", "Maximum_CpuTime_Exceeded"})
@@ -81,7 +96,7 @@ def ipopt_options(settings: NMPCSettings, *, warm: bool) -> dict[str, Any]:
 
 
 class NMPC(ShootingStep):
-    """Nonlinear MPC tracking a reference with IPOPT.
+    """Nonlinear MPC tracking a reference: IPOPT, FATROP or SQP.
 
     A :class:`quadx.sim.Controller`.
 
@@ -95,7 +110,8 @@ class NMPC(ShootingStep):
         What to track (:class:`quadx.reference.Reference`, or a callable ``t -> x_ref`` (12,)).
         Default: hover where the first call finds the vehicle.
     settings : NMPCSettings, optional
-        Horizon, weights, solver options; default task B's problem with an LQR terminal cost.
+        Horizon, weights, the solver and its options; default task B's problem with an LQR
+        terminal cost, solved by IPOPT.
     terminal_cost : array_like, optional
         Terminal weight Q_e (12 x 12, or 16 x 16 with motor states), overriding
         ``settings.Q_e``. Without either, the LQR Riccati matrix
@@ -107,12 +123,13 @@ class NMPC(ShootingStep):
     Attributes
     ----------
     last_step : StepRecord
-        Of the latest call: IPOPT status, success, iterations, ``solve_s`` (the IPOPT call, s),
-        fallback; ``extra`` has ``warm`` (whether the solve was warm-started) and ``call_s``.
+        Of the latest call: the solver's status, success, iterations, ``solve_s`` (the solver
+        call, s), fallback; ``extra`` has ``warm`` (whether the solve was warm-started),
+        ``call_s`` and, for the SQP, ``qp_iterations`` and ``line_search_steps``.
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
-    solver : casadi.Function
-        The warm-started IPOPT solver (an ``nlpsol`` Function), built once.
+    solver : casadi.Function or SQPSolver
+        The warm-started ``nlpsol`` Function (IPOPT, FATROP), or the SQP, built once.
     ocp : ShootingNLP
         The multiple-shooting NLP.
 
@@ -137,14 +154,32 @@ class NMPC(ShootingStep):
 
     def _build(self) -> None:
         settings = self.settings
-        self.ocp: ShootingNLP = build_shooting_nlp(self.params, settings, self.Q_e)
-        base = {"print_time": False, "calc_lam_p": False, "error_on_fail": False, **self.ocp.solver_functions}
-        nlp = self.ocp.nlp
-        self._cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {**base, "ipopt": ipopt_options(settings, warm=False)})
-        self.solver = ca.nlpsol("nmpc", "ipopt", nlp, {**base, "ipopt": ipopt_options(settings, warm=True)})
+        kind = settings.solver
+        nlp_settings = settings if kind == "ipopt" else dataclasses.replace(settings, block_derivatives=False)
+        self.ocp: ShootingNLP = build_shooting_nlp(self.params, nlp_settings, self.Q_e)
+        self._g_sign: np.ndarray | None = None
+        if kind == "sqp":
+            self.solver = self._cold = SQPSolver(self.ocp, settings)
+        elif kind == "fatrop":
+            self._cold = fatrop_solver(self.ocp, settings, warm=False, name="nmpc_fatrop_cold")
+            self.solver = fatrop_solver(self.ocp, settings, warm=True, name="nmpc_fatrop")
+            self._g_sign = fatrop_signs(self.ocp)
+        else:
+            base = {"print_time": False, "calc_lam_p": False, "error_on_fail": False, **self.ocp.solver_functions}
+            nlp = self.ocp.nlp
+            self._cold = ca.nlpsol("nmpc_cold", "ipopt", nlp, {**base, "ipopt": ipopt_options(settings, warm=False)})
+            self.solver = ca.nlpsol("nmpc", "ipopt", nlp, {**base, "ipopt": ipopt_options(settings, warm=True)})
         self._lbw, self._ubw = ca.DM(self.ocp.lbw), ca.DM(self.ocp.ubw)
         self._zero_g = ca.DM.zeros(self.ocp.n_g, 1)
         self._zero_w = ca.DM.zeros(self.ocp.n_w, 1)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the solver's Functions run compiled C.
+
+        The derivative Functions (IPOPT), or the SQP's linearisation.
+        """
+        return self.solver.compiled if isinstance(self.solver, SQPSolver) else self.ocp.compiled
 
     def reset(self) -> None:
         """Forget the previous plan and zero the counters.
@@ -154,37 +189,55 @@ class NMPC(ShootingStep):
         super().reset()
         self._warm: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # where the next solve starts
         self._warm_age = 0
+        if isinstance(self.solver, SQPSolver):
+            self.solver.reset()
 
     # ------------------------------------------------------------------ the solve
     def _solve(self, t: float, x: np.ndarray, X_ref: np.ndarray) -> SolveOutcome:
-        p = np.concatenate([x, X_ref.ravel()])
         warm = self._warm is not None and self.settings.warm_start
+        sqp = isinstance(self.solver, SQPSolver)
         if warm:
-            w0, lam_x0, lam_g0 = self._shifted(x)
-            solver = self.solver
+            w0, lam_x0, lam_g0 = self._shifted(x, duals=not sqp)
         else:
             w0 = shooting_cold_guess(self.ocp, self.settings.N, x, np.zeros(self.ocp.n_w))
             lam_x0, lam_g0 = self._zero_w, self._zero_g
-            solver = self._cold
         t_solve = time.perf_counter()
-        try:
-            # Positional call with DMs (nlpsol_in order: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0):
-            # cheaper than keyword arguments with numpy arrays.
-            res = solver.call([ca.DM(w0), ca.DM(p), self._lbw, self._ubw, self._zero_g, self._zero_g,
-                               ca.DM(lam_x0), ca.DM(lam_g0)])  # fmt: skip
-            sol = (res[0], res[3], res[4])
-            stats = solver.stats()
-            status, success, iterations = str(stats["return_status"]), bool(stats["success"]), stats["iter_count"]
-        except RuntimeError as exc:  # an evaluation error inside IPOPT
-            sol, status, success, iterations = None, f"error: {exc}".splitlines()[0], False, 0
-        solve_s = time.perf_counter() - t_solve
-        iterate = self._iterate(sol)
-        extra = {"warm": warm}
+        extra: dict[str, Any] = {"warm": warm}
+        if sqp:
+            res = self.solver.solve(w0, X_ref.ravel(), x)
+            sol = (res.w, lam_x0, lam_g0) if np.isfinite(res.w).all() else None
+            status, success, iterations = res.status, res.success, res.iterations
+            extra.update(qp_iterations=res.qp_iterations, line_search_steps=res.line_search_steps)
+            solve_s = time.perf_counter() - t_solve
+            iterate = sol
+        else:
+            p = np.concatenate([x, X_ref.ravel()])
+            solver = self.solver if warm else self._cold
+            sign = self._g_sign
+            if sign is not None and warm:
+                lam_g0 = lam_g0 * sign
+            try:
+                # Positional call with DMs (nlpsol_in order: x0, p, lbx, ubx, lbg, ubg, lam_x0, lam_g0):
+                # cheaper than keyword arguments with numpy arrays.
+                res = solver.call([ca.DM(w0), ca.DM(p), self._lbw, self._ubw, self._zero_g, self._zero_g,
+                                   ca.DM(lam_x0), ca.DM(lam_g0)])  # fmt: skip
+                sol = (res[0], res[3], res[4])
+                stats = solver.stats()
+                status, success, iterations = str(stats["return_status"]), bool(stats["success"]), stats["iter_count"]
+            except RuntimeError as exc:  # an evaluation error inside the solver
+                sol, status, success, iterations = None, f"error: {exc}".splitlines()[0], False, 0
+            solve_s = time.perf_counter() - t_solve
+            iterate = self._iterate(sol)
+            if iterate is not None and sign is not None:
+                iterate = (iterate[0], iterate[1], iterate[2] * sign)
         if success and iterate is not None:
             self._warm, self._warm_age = iterate, 0
             w = iterate[0]
             U = shooting_inputs(self.ocp, self.settings.N, w)
             return SolveOutcome(True, status, iterations, solve_s, U, w, extra)
+        log.warning(
+            "NMPC (%s) at t = %g s: %s after %d iterations; falling back", self.settings.solver, t, status, iterations
+        )
         if iterate is not None and status in _RESUMABLE:
             # Not converged but still a sound point: the next solve continues from it.
             self._warm, self._warm_age = iterate, 0
@@ -196,14 +249,14 @@ class NMPC(ShootingStep):
 
     @staticmethod
     def _iterate(sol) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """The primal-dual point IPOPT returned, or None if there is none or it is not finite."""
+        """The primal-dual point the solver returned, or None if there is none or it is not finite."""
         if sol is None:
             return None
         out = tuple(np.asarray(a, dtype=float).ravel() for a in sol)
         return out if all(np.isfinite(a).all() for a in out) else None
 
-    def _shifted(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The warm-start point shifted by its age + 1 intervals, primal and dual."""
+    def _shifted(self, x: np.ndarray, *, duals: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The warm-start point shifted by its age + 1 intervals, primal and (``duals``) dual."""
         w, lam_x, lam_g = self._warm
         N, m = self.settings.N, self._warm_age + 1
         nx, nz = self.ocp.nx, self.ocp.nz
@@ -211,13 +264,16 @@ class NMPC(ShootingStep):
         last_v = w[(N - 1) * nz + nx : N * nz]
         x_last = w[N * nz :]
         tail_w, tail_lx = [], []
-        lx_last_v = lam_x[(N - 1) * nz + nx : N * nz]
+        lx_last_v = lam_x[(N - 1) * nz + nx : N * nz] if duals else None
         for _ in range(m):
             x_last = np.asarray(self.ocp.shoot(x_last, last_v), dtype=float).ravel()
             tail_w += [last_v, x_last]
-            tail_lx += [lx_last_v, lam_x[N * nz :]]
+            if duals:
+                tail_lx += [lx_last_v, lam_x[N * nz :]]
         w_new = np.concatenate([w[cut:], *tail_w])
+        w_new[:nx] = x / self.ocp.x_scale
+        if not duals:
+            return w_new, lam_x, lam_g
         lx_new = np.concatenate([lam_x[cut:], *tail_lx])
         lg_new = np.concatenate([lam_g[m * nx :], np.tile(lam_g[-nx:], m)])
-        w_new[:nx] = x / self.ocp.x_scale
         return w_new, lx_new, lg_new

@@ -2,9 +2,9 @@
 
 :class:`MPCSettings` holds what the three MPCs share (horizon, sample time, weights, tilt limit,
 the reference check); :class:`ShootingSettings` adds the multiple-shooting NLP's fields that the
-NMPC and the RTI share; :class:`NMPCSettings` adds IPOPT's. The RTI's and the linear MPC's are
-:class:`quadx.mpc.RTISettings` and :class:`quadx.mpc.LinearMPCSettings`. Each class has only
-fields its controller uses.
+NMPC and the RTI share; :class:`NMPCSettings` adds its NLP solvers' (IPOPT, FATROP, the SQP).
+The RTI's and the linear MPC's are :class:`quadx.mpc.RTISettings` and
+:class:`quadx.mpc.LinearMPCSettings`. Each class has only fields its controller uses.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import numpy as np
 from quadx.errors import ParameterError
 from quadx.names import NU, NX
 
-__all__ = ["DEFAULT_Q", "DEFAULT_R", "MPCSettings", "NMPCSettings", "ShootingSettings", "weight_matrix"]
+__all__ = ["DEFAULT_Q", "DEFAULT_R", "NMPC_SOLVERS", "MPCSettings", "NMPCSettings", "ShootingSettings", "weight_matrix"]
 
 #: Stage state weights of the benchmark problems (positions, velocities, angles, rates).
 DEFAULT_Q: tuple[float, ...] = (10.0, 10.0, 10.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 0.1, 0.1, 0.1)
@@ -219,14 +219,19 @@ class ShootingSettings(MPCSettings):
         return {f.name: getattr(self, f.name) for f in fields(ShootingSettings)}
 
 
+#: The NLP solvers of the NMPC.
+NMPC_SOLVERS: tuple[str, ...] = ("ipopt", "fatrop", "sqp")
+_HPIPM_MODES = ("speed_abs", "speed", "balance", "robust")
+
+
 @dataclass(frozen=True, eq=False, kw_only=True)
 class NMPCSettings(ShootingSettings):
-    """How the NMPC is built and solved with IPOPT.
+    """How the NMPC is built and solved: IPOPT, FATROP or an SQP.
 
-    The NLP's fields and IPOPT's.
+    The NLP's fields and the solver's.
 
-    The defaults are benchmark task B's problem and tolerance (IPOPT tol 1e-6) except the
-    terminal weight (task B: 10 Q; default: the LQR Riccati matrix).
+    The defaults are benchmark task B's problem and tolerance (tol 1e-6) except the terminal
+    weight (task B: 10 Q; default: the LQR Riccati matrix).
 
     Parameters
     ----------
@@ -234,11 +239,18 @@ class NMPCSettings(ShootingSettings):
         As :class:`MPCSettings`.
     substeps, input_scale, state_scale, compiled
         As :class:`ShootingSettings`; ``compiled`` applies to the per-interval derivative
-        Functions of ``block_derivatives``.
+        Functions of ``block_derivatives`` (IPOPT, FATROP) and to the SQP's linearisation.
+    solver : {"ipopt", "fatrop", "sqp"}
+        The NLP solver, each to the same optimum of the same NLP. ``"ipopt"`` (default):
+        IPOPT with MUMPS through ``casadi.nlpsol``. ``"fatrop"``: FATROP (an interior point
+        that exploits the stage structure, Riccati-based) through ``casadi.nlpsol`` with
+        structure detection. ``"sqp"``: Gauss-Newton SQP, HPIPM QPs (Riccati-based interior
+        point) and an l1 merit line search (:class:`quadx.mpc._sqp.SQPSolver`).
     tol : float
-        IPOPT's convergence tolerance ``tol`` (scaled NLP error).
+        Convergence tolerance: IPOPT's and FATROP's ``tol`` (scaled NLP error); for the SQP the
+        bar on both the step and the shooting gaps (infinity norms, scaled units).
     max_iter : int
-        IPOPT's iteration limit per solve; a solve that hits it counts as failed.
+        Iteration limit per solve; a solve that hits it counts as failed.
     mu_init_warm : float
         IPOPT's initial barrier parameter for warm-started solves. Small, because the shifted
         primal-dual guess is already close to the central path's end (on task B a warm solve
@@ -254,6 +266,17 @@ class NMPCSettings(ShootingSettings):
         IPOPT's wall-time limit per solve, s (a real-time guard); hitting it counts as failed.
     ipopt_options : mapping
         Extra IPOPT options, applied last to both the cold and the warm solver.
+    fatrop_mu_init_warm : float
+        FATROP's initial barrier parameter for warm-started solves.
+    fatrop_options : mapping
+        Extra FATROP options (the ``fatrop`` dict of ``nlpsol``), applied last.
+    sqp_qp_tol : float
+        The SQP's HPIPM tolerance (stationarity, equality, inequality, complementarity); well
+        below ``tol``, so that the QP's inaccuracy does not move the optimum.
+    sqp_qp_max_iter : int
+        The SQP's HPIPM iteration limit per QP.
+    sqp_hpipm_mode : {"speed_abs", "speed", "balance", "robust"}
+        The SQP's HPIPM preset.
 
     Raises
     ------
@@ -261,6 +284,7 @@ class NMPCSettings(ShootingSettings):
         A field out of range or of the wrong type, named.
     """
 
+    solver: Literal["ipopt", "fatrop", "sqp"] = "ipopt"
     tol: float = 1e-6
     max_iter: int = 100
     mu_init_warm: float = 1e-8
@@ -268,10 +292,25 @@ class NMPCSettings(ShootingSettings):
     block_derivatives: bool = True
     max_wall_time_s: float | None = None
     ipopt_options: Mapping[str, Any] = field(default_factory=dict)
+    fatrop_mu_init_warm: float = 1e-8
+    fatrop_options: Mapping[str, Any] = field(default_factory=dict)
+    sqp_qp_tol: float = 1e-9
+    sqp_qp_max_iter: int = 50
+    sqp_hpipm_mode: str = "speed"
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.solver not in NMPC_SOLVERS:
+            raise ParameterError(f"NMPCSettings.solver must be one of {NMPC_SOLVERS}, got {self.solver!r}")
+        if self.sqp_hpipm_mode not in _HPIPM_MODES:
+            raise ParameterError(
+                f"NMPCSettings.sqp_hpipm_mode must be one of {_HPIPM_MODES}, got {self.sqp_hpipm_mode!r}"
+            )
         positive_int(self, "max_iter")
+        positive_int(self, "sqp_qp_max_iter")
+        positive_float(self, "sqp_qp_tol")
+        positive_float(self, "fatrop_mu_init_warm")
+        options_mapping(self, "fatrop_options", "FATROP option")
         positive_float(self, "tol")
         positive_float(self, "mu_init_warm")
         positive_float(self, "max_wall_time_s", optional=True)
@@ -280,7 +319,7 @@ class NMPCSettings(ShootingSettings):
         options_mapping(self, "ipopt_options", "IPOPT option")
 
     def solver_fields_set(self) -> list[str]:
-        """The IPOPT-only fields that differ from their defaults.
+        """The solver-only fields that differ from their defaults.
 
         Fields of :class:`ShootingSettings` are not listed.
         """
