@@ -125,7 +125,8 @@ class NMPC(ShootingStep):
     last_step : StepRecord
         Of the latest call: the solver's status, success, iterations, ``solve_s`` (the solver
         call, s), fallback; ``extra`` has ``warm`` (whether the solve was warm-started),
-        ``call_s`` and, for the SQP, ``qp_iterations`` and ``line_search_steps``.
+        ``call_s`` and, for the SQP, ``qp_iterations`` (HPIPM's), ``riccati_qps`` and
+        ``line_search_steps``.
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
     solver : casadi.Function or SQPSolver
@@ -207,7 +208,9 @@ class NMPC(ShootingStep):
             res = self.solver.solve(w0, X_ref.ravel(), x)
             sol = (res.w, lam_x0, lam_g0) if np.isfinite(res.w).all() else None
             status, success, iterations = res.status, res.success, res.iterations
-            extra.update(qp_iterations=res.qp_iterations, line_search_steps=res.line_search_steps)
+            extra.update(
+                qp_iterations=res.qp_iterations, riccati_qps=res.riccati_qps, line_search_steps=res.line_search_steps
+            )
             solve_s = time.perf_counter() - t_solve
             iterate = sol
         else:

@@ -26,6 +26,12 @@ bounds are the NLP's). The iteration stops when that residual and the gaps are b
 
 A trial point's gaps come from the preparation Function evaluated there, which is also the next
 iteration's linearisation: an accepted step costs one preparation and one QP.
+
+Each QP is first solved without its inequality bounds, by one Riccati recursion over the stages
+(:func:`build_riccati`, a compiled Function: the equality-constrained QP's exact solution and
+its dynamics multipliers, the costates). The QP is convex, so when that solution is within the
+bounds it is the bounded QP's solution as well; only otherwise does HPIPM solve the QP with its
+bounds (an interior point, each iteration itself a Riccati recursion).
 """
 
 from __future__ import annotations
@@ -33,16 +39,17 @@ from __future__ import annotations
 import dataclasses
 import logging
 
+import casadi as ca
 import numpy as np
-import scipy.sparse
 
+from quadx.compile_cache import maybe_compile
 from quadx.mpc._hpipm import hpipm_available
 from quadx.mpc._ocp import NZ, ShootingNLP
 from quadx.mpc._rti import RTISettings, _Buffers, build_rti_functions
 from quadx.mpc._settings import NMPCSettings
-from quadx.names import NX
+from quadx.names import NU, NX
 
-__all__ = ["SQPResult", "SQPSolver"]
+__all__ = ["SQPResult", "SQPSolver", "build_riccati"]
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +59,81 @@ _ARMIJO = 1e-4
 _MAX_HALVINGS = 12
 #: Margin of the merit penalty over the largest dynamics multiplier.
 _PENALTY_MARGIN = 1.5
+
+
+def build_riccati(H: np.ndarray, N: int, J_sparsity: ca.Sparsity | None = None) -> ca.Function:
+    """The equality-constrained OCP QP's solution by a Riccati recursion, as one Function.
+
+    ``sqp_riccati(J, b, g, x0) -> (w, pi)`` solves ``min 0.5 w' H w + g' w`` subject to
+    ``xs_{k+1} = A_k xs_k + B_k v_k + b_k`` and ``xs_0 = x0`` (no bounds), in the shooting
+    layout w = [xs_0, v_0, .., xs_N]. J (12 x 16 N) holds [A_k B_k] side by side, b (12 N) the
+    offsets; pi (12 N) are the costates ``P_{k+1} xs_{k+1} + p_{k+1}``, the multipliers of the
+    dynamics (HPIPM's ``pi``, same sign). Backward: with ``P_N = H_N``, ``p_N = g_N`` and
+    ``s = P b + p``, ``Q_uu = R + B'PB``, ``Q_ux = S + B'PA``, ``K = -Q_uu^-1 [Q_ux, r + B's]``,
+    ``P <- Q + A'PA + Q_ux' K_x``, ``p <- q + A's + Q_ux' k``; forward ``v_k = K_k xs_k + k_k``.
+    One stage Function each way, ``mapaccum``-ed over the horizon.
+
+    Parameters
+    ----------
+    H : numpy.ndarray, shape (n_w, n_w)
+        The cost Hessian, block diagonal with equal stage blocks [Q S'; S R] (16 x 16) and a
+        terminal block (12 x 12); Q_uu must be positive definite.
+    N : int
+        Stages.
+    J_sparsity : casadi.Sparsity, optional
+        The structural non-zeros of an interval's [A_k B_k] (12 x 16); the other entries of J
+        are taken as zero, and the recursion skips them. Default dense.
+    """
+    H_k, H_N = H[:NZ, :NZ], H[N * NZ :, N * NZ :]
+    P, p = ca.SX.sym("P", NX, NX), ca.SX.sym("p", NX)
+    J, b, h = ca.SX.sym("J", NX, NZ), ca.SX.sym("b", NX), ca.SX.sym("h", NZ)
+    if J_sparsity is not None:
+        rows, cols = J_sparsity.get_triplet()
+        J_s = ca.SX(NX, NZ)
+        for i, j in zip(rows, cols, strict=True):
+            J_s[i, j] = J[i, j]
+    else:
+        J_s = J
+    A, B = J_s[:, :NX], J_s[:, NX:]
+    Q_ux = H_k[NX:, :NX] + B.T @ P @ A
+    Q_uu = H_k[NX:, NX:] + B.T @ P @ B
+    s = P @ b + p
+    L = ca.chol(Q_uu)  # Q_uu = L' L
+    K = -ca.solve(L, ca.solve(L.T, ca.horzcat(Q_ux, h[NX:] + B.T @ s)))
+    P_new = H_k[:NX, :NX] + A.T @ P @ A + Q_ux.T @ K[:, :NX]
+    p_new = h[:NX] + A.T @ s + Q_ux.T @ K[:, NX]
+    back = ca.Function(
+        "sqp_riccati_back", [ca.vec(P), p, J, b, h], [ca.vec(0.5 * (P_new + P_new.T)), p_new, ca.vec(K), ca.vec(P), p]
+    )
+    x, Kv = ca.SX.sym("x", NX), ca.SX.sym("K", NU * (NX + 1))
+    Pv, pv = ca.SX.sym("P", NX * NX), p
+    K_ = ca.reshape(Kv, NU, NX + 1)
+    u = K_[:, :NX] @ x + K_[:, NX]
+    x_next = A @ x + B @ u + b
+    fwd = ca.Function(
+        "sqp_riccati_fwd", [x, Kv, J, b, Pv, pv], [x_next, ca.vertcat(x, u), ca.reshape(Pv, NX, NX) @ x_next + pv]
+    )
+
+    J_all, b_all = ca.MX.sym("J", NX, NZ * N), ca.MX.sym("b", NX * N)
+    g, x0 = ca.MX.sym("g", N * NZ + NX), ca.MX.sym("x0", NX)
+    stages = range(N)
+    J_k = [J_all[:, k * NZ : (k + 1) * NZ] for k in stages]
+    b_k = [b_all[k * NX : (k + 1) * NX] for k in stages]
+    g_k = [g[k * NZ : (k + 1) * NZ] for k in stages]
+    back_all = back.mapaccum("sqp_riccati_back_all", N, [0, 1], [0, 1])
+    _, _, Ks, P_next, p_next = back_all(
+        ca.DM(H_N).reshape((NX * NX, 1)),
+        g[N * NZ :],
+        ca.horzcat(*J_k[::-1]),
+        ca.horzcat(*b_k[::-1]),
+        ca.horzcat(*g_k[::-1]),
+    )
+    flip = list(range(N - 1, -1, -1))
+    X_next, Z, Pi = fwd.mapaccum("sqp_riccati_fwd_all", N)(
+        x0, Ks[:, flip], J_all, ca.reshape(b_all, NX, N), P_next[:, flip], p_next[:, flip]
+    )
+    w = ca.vertcat(ca.vec(Z), X_next[:, -1])
+    return ca.Function("sqp_riccati", [J_all, b_all, g, x0], [w, ca.vec(Pi)], ["J", "b", "g", "x0"], ["w", "pi"])
 
 
 @dataclasses.dataclass
@@ -70,7 +152,9 @@ class SQPResult:
     iterations : int
         SQP iterations (QPs solved).
     qp_iterations : int
-        HPIPM iterations, summed over the QPs.
+        HPIPM iterations, summed over the QPs it solved.
+    riccati_qps : int
+        QPs solved by the Riccati recursion alone (no bound active).
     line_search_steps : int
         Steps shortened by the line search.
     """
@@ -80,6 +164,7 @@ class SQPResult:
     status: str
     iterations: int
     qp_iterations: int
+    riccati_qps: int
     line_search_steps: int
 
 
@@ -110,7 +195,6 @@ class SQPSolver:
         self._buf = _Buffers(self.functions, ocp, N)
         # Each QP starts from the previous one's primal-dual solution (one IPM iteration fewer).
         self._buf.hpipm.set_warm_start(2)
-        self._H = scipy.sparse.csr_matrix(np.asarray(self.functions.H.full(), dtype=float))
         # Views: interval Jacobians (N, 16, 12) as stored (column-major blocks), offsets (N, 12),
         # the interval variables z_k (N, 16) and the next states xs_{k+1} (N, 12) of an iterate.
         b = self._buf
@@ -118,11 +202,28 @@ class SQPSolver:
         self._b = b.lba.reshape(N, NX)
         self._next = (np.arange(1, N + 1)[:, None] * NZ + np.arange(NX)).ravel()
         self._x0s = np.zeros(NX)
+        # The bounds-free QP: the Riccati Function on the same buffers.
+        xs, v = ca.SX.sym("xs", NX), ca.SX.sym("v", NU)
+        J_sparsity = ca.jacobian(ocp.shoot(xs, v), ca.vertcat(xs, v)).sparsity()
+        H = np.asarray(self.functions.H.full())
+        riccati, used_c = maybe_compile(build_riccati(H, N, J_sparsity), settings.compiled)
+        # The cost 0.5 w' H w + g' w from its stage blocks (equal) and terminal block.
+        self._H_k, self._H_N = H[:NZ, :NZ].copy(), H[N * NZ :, N * NZ :].copy()
+        self._riccati_compiled = used_c
+        self._w_eq, self._pi_eq = np.zeros(ocp.n_w), np.zeros(NX * N)
+        self._ric_buf, self._riccati = riccati.buffer()
+        for i, a in enumerate((b.A, b.lba, b.g, self._x0s)):
+            self._ric_buf.set_arg(i, memoryview(a))
+        self._ric_buf.set_res(0, memoryview(self._w_eq))
+        self._ric_buf.set_res(1, memoryview(self._pi_eq))
+        bounded = np.flatnonzero(np.isfinite(ocp.lbw) | np.isfinite(ocp.ubw))
+        self._bounded = bounded[bounded >= NX]
+        self._lo, self._hi = ocp.lbw[self._bounded], ocp.ubw[self._bounded]
 
     @property
     def compiled(self) -> bool:
-        """Whether the preparation Function runs compiled C."""
-        return self.functions.compiled
+        """Whether the preparation and Riccati Functions run compiled C."""
+        return self.functions.compiled and self._riccati_compiled
 
     def reset(self) -> None:
         """Forget HPIPM's previous QP solution."""
@@ -137,8 +238,27 @@ class SQPSolver:
         F = np.einsum("kji,kj->ki", self._J, w[: self.N * NZ].reshape(self.N, NZ)) + self._b
         return np.concatenate([w[:NX] - self._x0s, (F.ravel() - w[self._next])])
 
+    def _qp(self) -> tuple[int, int, np.ndarray]:
+        """Solve the QP at the current linearisation into ``buf.w``; (status, HPIPM iterations, pi).
+
+        HPIPM's iterations are 0 when the Riccati solution without bounds was within them.
+        """
+        self._riccati()
+        w = self._w_eq[self._bounded]
+        if np.all(w >= self._lo) and np.all(w <= self._hi):
+            self._buf.w[:] = self._w_eq
+            return 0, 0, self._pi_eq
+        hp = self._buf.hpipm
+        code, k = hp.solve()
+        return code, k, hp.pi
+
+    def _hess_times(self, w: np.ndarray) -> np.ndarray:
+        """H w, from the stage blocks."""
+        n = self.N * NZ
+        return np.concatenate([(w[:n].reshape(self.N, NZ) @ self._H_k).ravel(), self._H_N @ w[n:]])
+
     def _cost(self, w: np.ndarray) -> float:
-        return float(0.5 * w @ (self._H @ w) + self._buf.g @ w)
+        return float(w @ (0.5 * self._hess_times(w) + self._buf.g))
 
     # ------------------------------------------------------------------ the solve
     def solve(self, w0: np.ndarray, ref: np.ndarray, x0: np.ndarray) -> SQPResult:
@@ -164,40 +284,46 @@ class SQPSolver:
         b.ref[:] = ref
         b.shift[0] = 0.0
         b.w[:] = w0
-        c = self._linearise()
-        sigma, qp_iterations, shortened = 0.0, 0, 0
-        pi = hp.pi.reshape(self.N, NX)
+        c = np.abs(self._linearise())
+        f = self._cost(b.w_bar)
+        sigma, qp_iterations, riccati_qps, shortened = 0.0, 0, 0, 0
+
+        def result(w: np.ndarray, success: bool, status: str, it: int) -> SQPResult:
+            return SQPResult(w, success, status, it, qp_iterations, riccati_qps, shortened)
+
         for it in range(1, s.max_iter + 1):
             w_bar, J_bar = b.w_bar.copy(), self._J.copy()
-            code, k = hp.solve()
+            code, k, pi_flat = self._qp()
             qp_iterations += k
+            riccati_qps += k == 0 and code == 0
             if code != 0 or not np.isfinite(b.w).all():
-                return SQPResult(w_bar, False, f"QP failed: hpipm status {code}", it, qp_iterations, shortened)
+                return result(w_bar, False, f"QP failed: hpipm status {code}", it)
+            pi = pi_flat.reshape(self.N, NX)
             step = b.w - w_bar
-            if max(float(np.abs(step).max()), float(np.abs(c).max())) <= tol:
-                return SQPResult(b.w.copy(), True, "Solve_Succeeded", it, qp_iterations, shortened)
-            # Merit line search on phi = f + sigma ||c||_1.
-            sigma = max(sigma, _PENALTY_MARGIN * float(np.abs(pi).max()))
-            c1 = float(np.abs(c).sum())
-            phi0 = self._cost(w_bar) + sigma * c1
-            slope = float((self._H @ w_bar + b.g) @ step) - sigma * c1
+            c_max = c.max()
+            if c_max <= tol and np.abs(step).max() <= tol:
+                return result(b.w.copy(), True, "Solve_Succeeded", it)
+            # Merit line search on phi = f + sigma ||c||_1 (c holds |gaps|).
+            sigma = max(sigma, _PENALTY_MARGIN * np.abs(pi_flat).max())
+            c1 = c.sum()
+            phi0 = f + sigma * c1
+            slope = min(float((self._hess_times(w_bar) + b.g) @ step) - sigma * c1, 0.0)
             alpha = 1.0
             for _ in range(_MAX_HALVINGS):
-                c = self._linearise()  # at b.w = w_bar + alpha step
-                phi = self._cost(b.w_bar) + sigma * float(np.abs(c).sum())
-                if phi <= phi0 + _ARMIJO * alpha * min(slope, 0.0):
+                c = np.abs(self._linearise())  # at b.w = w_bar + alpha step
+                f = self._cost(b.w_bar)
+                if f + sigma * c.sum() <= phi0 + _ARMIJO * alpha * slope:
                     break
                 alpha *= 0.5
                 b.w[:] = w_bar + alpha * step
             else:
-                return SQPResult(w_bar, False, "Line_Search_Failed", it, qp_iterations, shortened)
+                return result(w_bar, False, "Line_Search_Failed", it)
             if alpha < 1.0:
                 shortened += 1
                 continue
             # A full step: the QP's stationarity holds at the new point up to the change of the
             # dynamics Jacobians (the cost is quadratic), so the NLP's stationarity residual
             # there, with the QP's multipliers, is (J_new - J_bar)' pi per interval.
-            r = np.einsum("kji,ki->kj", self._J - J_bar, pi)
-            if max(float(np.abs(r).max()), float(np.abs(c).max())) <= tol:
-                return SQPResult(b.w_bar.copy(), True, "Solve_Succeeded", it, qp_iterations, shortened)
-        return SQPResult(b.w_bar.copy(), False, "Maximum_Iterations_Exceeded", s.max_iter, qp_iterations, shortened)
+            if c.max() <= tol and np.abs(np.einsum("kji,ki->kj", self._J - J_bar, pi)).max() <= tol:
+                return result(b.w_bar.copy(), True, "Solve_Succeeded", it)
+        return result(b.w_bar.copy(), False, "Maximum_Iterations_Exceeded", s.max_iter)
