@@ -24,7 +24,10 @@ from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._settings import NMPCSettings
 from quadx.names import NX
 
-__all__ = ["fatrop_options", "fatrop_signs", "fatrop_solver"]
+__all__ = ["fatrop_options", "fatrop_signs", "fatrop_solver", "fatrop_status"]
+
+#: FATROP's return flags that have an IPOPT name (the others are named by their number).
+_STATUS = {0: "Solve_Succeeded", 1: "Maximum_Iterations_Exceeded"}
 
 
 def fatrop_options(settings: NMPCSettings, *, warm: bool) -> dict[str, Any]:
@@ -74,3 +77,11 @@ def fatrop_solver(ocp: ShootingNLP, settings: NMPCSettings, *, warm: bool, name:
         "fatrop": fatrop_options(settings, warm=warm),
     }
     return ca.nlpsol(name, "fatrop", nlp, opts)
+
+
+def fatrop_status(flag) -> str:
+    """IPOPT's name of FATROP's return flag ``flag`` (0, 1), else ``"fatrop return flag <flag>"``."""
+    try:
+        return _STATUS[int(flag)]
+    except (KeyError, TypeError, ValueError):
+        return f"fatrop return flag {flag}"

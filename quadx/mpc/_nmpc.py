@@ -35,7 +35,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from quadx.mpc._fatrop import fatrop_signs, fatrop_solver
+from quadx.mpc._fatrop import fatrop_signs, fatrop_solver, fatrop_status
 from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
 from quadx.mpc._settings import NMPCSettings
 from quadx.mpc._sqp import SQPSolver
@@ -227,6 +227,8 @@ class NMPC(ShootingStep):
                 sol = (res[0], res[3], res[4])
                 stats = solver.stats()
                 status, success, iterations = str(stats["return_status"]), bool(stats["success"]), stats["iter_count"]
+                if sign is not None:
+                    status = fatrop_status(stats["return_status"])
             except RuntimeError as exc:  # an evaluation error inside the solver
                 sol, status, success, iterations = None, f"error: {exc}".splitlines()[0], False, 0
             solve_s = time.perf_counter() - t_solve

@@ -295,8 +295,8 @@ class NMPCSettings(ShootingSettings):
     fatrop_mu_init_warm: float = 1e-8
     fatrop_options: Mapping[str, Any] = field(default_factory=dict)
     sqp_qp_tol: float = 1e-9
-    sqp_qp_max_iter: int = 50
-    sqp_hpipm_mode: str = "speed"
+    sqp_qp_max_iter: int = 100
+    sqp_hpipm_mode: str = "robust"
 
     def __post_init__(self) -> None:
         super().__post_init__()

@@ -187,14 +187,16 @@ class SQPSolver:
             hpipm_mode=settings.sqp_hpipm_mode,
             qp_tol=settings.sqp_qp_tol,
             qp_max_iter=settings.sqp_qp_max_iter,
+            qp_warm_start=False,
         )
         if rti.qp_solver != "hpipm-direct":
             raise NotImplementedError("the SQP needs HPIPM called directly (CasADi 3.8.2's libhpipm)")
         self.ocp, self.N, self.settings = ocp, N, settings
         self.functions = build_rti_functions(ocp, N, rti, compiled=settings.compiled)
         self._buf = _Buffers(self.functions, ocp, N)
-        # Each QP starts from the previous one's primal-dual solution (one IPM iteration fewer).
-        self._buf.hpipm.set_warm_start(2)
+        # HPIPM starts each QP cold: warm starts from the previous QP's primal (or primal-dual)
+        # solution stall next to active state bounds (task A with a 10 deg tilt limit: HPIPM
+        # at its iteration limit or minimum step in up to half the steps).
         # Views: interval Jacobians (N, 16, 12) as stored (column-major blocks), offsets (N, 12),
         # the interval variables z_k (N, 16) and the next states xs_{k+1} (N, 12) of an iterate.
         b = self._buf
