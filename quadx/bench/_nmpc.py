@@ -210,7 +210,9 @@ class TunedNlpsolNMPC(NMPC):
     Functions: CasADi's derivatives of the whole NLP, generated as C with the NLP and compiled
     (:func:`compiled_nlp_library`), ``nlpsol`` loading them from the library. The same shifted
     primal-dual warm start as :class:`quadx.mpc.NMPC` (states, inputs, ``lam_x``, ``lam_g``),
-    with :data:`TUNED_IPOPT_WARM`; cold solves at IPOPT's defaults.
+    with :data:`TUNED_IPOPT_WARM`; cold solves at IPOPT's defaults. The solver is called as
+    CasADi's documentation shows, with DM arguments (positional, the cheaper form), where the
+    NMPC binds numpy buffers.
 
     Parameters
     ----------
@@ -238,8 +240,14 @@ class TunedNlpsolNMPC(NMPC):
         self.solver = ca.nlpsol("nmpc_tuned", "ipopt", lib, {**base, "ipopt": {**ipopt, **TUNED_IPOPT_WARM}})
         self._g_sign = None
         self._lbw, self._ubw = ca.DM(self.ocp.lbw), ca.DM(self.ocp.ubw)
-        self._zero_g = ca.DM.zeros(self.ocp.n_g, 1)
-        self._zero_w = ca.DM.zeros(self.ocp.n_w, 1)
+        self._zero_g, self._zero_w = np.zeros(self.ocp.n_g), np.zeros(self.ocp.n_w)
+
+    def _nlpsol_call(self, warm: bool, w0, p, lam_x0, lam_g0) -> tuple[tuple, dict]:
+        # CasADi's cheaper standard call: positional, DM arguments (nlpsol_in order).
+        solver = self.solver if warm else self._cold
+        zero_g = ca.DM(self._zero_g)
+        res = solver.call([ca.DM(w0), ca.DM(p), self._lbw, self._ubw, zero_g, zero_g, ca.DM(lam_x0), ca.DM(lam_g0)])
+        return (res[0], res[3], res[4]), solver.stats()
 
 
 class OptiNMPC:
