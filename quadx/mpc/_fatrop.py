@@ -22,7 +22,6 @@ import numpy as np
 
 from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._settings import NMPCSettings
-from quadx.names import NX
 
 __all__ = ["fatrop_options", "fatrop_signs", "fatrop_solver", "fatrop_status"]
 
@@ -49,7 +48,7 @@ def fatrop_options(settings: NMPCSettings, *, warm: bool) -> dict[str, Any]:
 
 def fatrop_signs(ocp: ShootingNLP) -> np.ndarray:
     """Signs (n_g,) that turn the NMPC's constraint rows (and multipliers) into FATROP's."""
-    return np.r_[np.ones(NX), -np.ones(ocp.n_g - NX)]
+    return np.r_[np.ones(ocp.nx), -np.ones(ocp.n_g - ocp.nx)]
 
 
 def fatrop_solver(ocp: ShootingNLP, settings: NMPCSettings, *, warm: bool, name: str) -> ca.Function:
@@ -67,7 +66,7 @@ def fatrop_solver(ocp: ShootingNLP, settings: NMPCSettings, *, warm: bool, name:
         The Function's name.
     """
     g = ocp.nlp["g"]
-    nlp = {**ocp.nlp, "g": ca.vertcat(g[:NX], -g[NX:])}
+    nlp = {**ocp.nlp, "g": ca.vertcat(g[: ocp.nx], -g[ocp.nx :])}
     opts = {
         "structure_detection": "auto",
         "equality": [True] * ocp.n_g,

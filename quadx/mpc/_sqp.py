@@ -41,13 +41,14 @@ import logging
 
 import casadi as ca
 import numpy as np
+import scipy.linalg
 
 from quadx.compile_cache import maybe_compile
 from quadx.mpc._hpipm import hpipm_available
-from quadx.mpc._ocp import NZ, ShootingNLP
+from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._rti import RTISettings, _Buffers, build_rti_functions
 from quadx.mpc._settings import NMPCSettings
-from quadx.names import NU, NX
+from quadx.names import NU
 
 __all__ = ["SQPResult", "SQPSolver", "build_riccati"]
 
@@ -66,8 +67,8 @@ def build_riccati(H: np.ndarray, N: int, J_sparsity: ca.Sparsity | None = None) 
 
     ``sqp_riccati(J, b, g, x0) -> (w, pi)`` solves ``min 0.5 w' H w + g' w`` subject to
     ``xs_{k+1} = A_k xs_k + B_k v_k + b_k`` and ``xs_0 = x0`` (no bounds), in the shooting
-    layout w = [xs_0, v_0, .., xs_N]. J (12 x 16 N) holds [A_k B_k] side by side, b (12 N) the
-    offsets; pi (12 N) are the costates ``P_{k+1} xs_{k+1} + p_{k+1}``, the multipliers of the
+    layout w = [xs_0, v_0, .., xs_N]. J (nx x nz N) holds [A_k B_k] side by side, b (nx N) the
+    offsets; pi (nx N) are the costates ``P_{k+1} xs_{k+1} + p_{k+1}``, the multipliers of the
     dynamics (HPIPM's ``pi``, same sign). Backward: with ``P_N = H_N``, ``p_N = g_N`` and
     ``s = P b + p``, ``Q_uu = R + B'PB``, ``Q_ux = S + B'PA``, ``K = -Q_uu^-1 [Q_ux, r + B's]``,
     ``P <- Q + A'PA + Q_ux' K_x``, ``p <- q + A's + Q_ux' k``; forward ``v_k = K_k xs_k + k_k``.
@@ -76,61 +77,63 @@ def build_riccati(H: np.ndarray, N: int, J_sparsity: ca.Sparsity | None = None) 
     Parameters
     ----------
     H : numpy.ndarray, shape (n_w, n_w)
-        The cost Hessian, block diagonal with equal stage blocks [Q S'; S R] (16 x 16) and a
-        terminal block (12 x 12); Q_uu must be positive definite.
+        The cost Hessian, block diagonal with equal stage blocks [Q S'; S R] (nz x nz, nz =
+        nx + 4) and a terminal block (nx x nx), n_w = N nz + nx; Q_uu must be positive definite.
     N : int
         Stages.
     J_sparsity : casadi.Sparsity, optional
-        The structural non-zeros of an interval's [A_k B_k] (12 x 16); the other entries of J
+        The structural non-zeros of an interval's [A_k B_k] (nx x nz); the other entries of J
         are taken as zero, and the recursion skips them. Default dense.
     """
-    H_k, H_N = H[:NZ, :NZ], H[N * NZ :, N * NZ :]
-    P, p = ca.SX.sym("P", NX, NX), ca.SX.sym("p", NX)
-    J, b, h = ca.SX.sym("J", NX, NZ), ca.SX.sym("b", NX), ca.SX.sym("h", NZ)
+    nx = (H.shape[0] - N * NU) // (N + 1)
+    nz = nx + NU
+    H_k, H_N = H[:nz, :nz], H[N * nz :, N * nz :]
+    P, p = ca.SX.sym("P", nx, nx), ca.SX.sym("p", nx)
+    J, b, h = ca.SX.sym("J", nx, nz), ca.SX.sym("b", nx), ca.SX.sym("h", nz)
     if J_sparsity is not None:
         rows, cols = J_sparsity.get_triplet()
-        J_s = ca.SX(NX, NZ)
+        J_s = ca.SX(nx, nz)
         for i, j in zip(rows, cols, strict=True):
             J_s[i, j] = J[i, j]
     else:
         J_s = J
-    A, B = J_s[:, :NX], J_s[:, NX:]
-    Q_ux = H_k[NX:, :NX] + B.T @ P @ A
-    Q_uu = H_k[NX:, NX:] + B.T @ P @ B
+    A, B = J_s[:, :nx], J_s[:, nx:]
+    Q_ux = H_k[nx:, :nx] + B.T @ P @ A
+    Q_uu = H_k[nx:, nx:] + B.T @ P @ B
     s = P @ b + p
     L = ca.chol(Q_uu)  # Q_uu = L' L
-    K = -ca.solve(L, ca.solve(L.T, ca.horzcat(Q_ux, h[NX:] + B.T @ s)))
-    P_new = H_k[:NX, :NX] + A.T @ P @ A + Q_ux.T @ K[:, :NX]
-    p_new = h[:NX] + A.T @ s + Q_ux.T @ K[:, NX]
+    K = -ca.solve(L, ca.solve(L.T, ca.horzcat(Q_ux, h[nx:] + B.T @ s)))
+    P_new = H_k[:nx, :nx] + A.T @ P @ A + Q_ux.T @ K[:, :nx]
+    p_new = h[:nx] + A.T @ s + Q_ux.T @ K[:, nx]
     back = ca.Function(
         "sqp_riccati_back", [ca.vec(P), p, J, b, h], [ca.vec(0.5 * (P_new + P_new.T)), p_new, ca.vec(K), ca.vec(P), p]
     )
-    x, Kv = ca.SX.sym("x", NX), ca.SX.sym("K", NU * (NX + 1))
-    Pv, pv = ca.SX.sym("P", NX * NX), p
-    K_ = ca.reshape(Kv, NU, NX + 1)
-    u = K_[:, :NX] @ x + K_[:, NX]
+    x, Kv = ca.SX.sym("x", nx), ca.SX.sym("K", NU * (nx + 1))
+    Pv, pv = ca.SX.sym("P", nx * nx), p
+    K_ = ca.reshape(Kv, NU, nx + 1)
+    u = K_[:, :nx] @ x + K_[:, nx]
     x_next = A @ x + B @ u + b
     fwd = ca.Function(
-        "sqp_riccati_fwd", [x, Kv, J, b, Pv, pv], [x_next, ca.vertcat(x, u), ca.reshape(Pv, NX, NX) @ x_next + pv]
+        "sqp_riccati_fwd", [x, Kv, J, b, Pv, pv], [x_next, ca.vertcat(x, u), ca.reshape(Pv, nx, nx) @ x_next + pv]
     )
 
-    J_all, b_all = ca.MX.sym("J", NX, NZ * N), ca.MX.sym("b", NX * N)
-    g, x0 = ca.MX.sym("g", N * NZ + NX), ca.MX.sym("x0", NX)
+    J_all, b_all = ca.MX.sym("J", nx, nz * N), ca.MX.sym("b", nx * N)
+    g, x0 = ca.MX.sym("g", N * nz + nx), ca.MX.sym("x0", nx)
     stages = range(N)
-    J_k = [J_all[:, k * NZ : (k + 1) * NZ] for k in stages]
-    b_k = [b_all[k * NX : (k + 1) * NX] for k in stages]
-    g_k = [g[k * NZ : (k + 1) * NZ] for k in stages]
+    J_k = [J_all[:, k * nz : (k + 1) * nz] for k in stages]
+    b_k = [b_all[k * nx : (k + 1) * nx] for k in stages]
+    g_k = [g[k * nz : (k + 1) * nz] for k in stages]
     back_all = back.mapaccum("sqp_riccati_back_all", N, [0, 1], [0, 1])
     _, _, Ks, P_next, p_next = back_all(
-        ca.DM(H_N).reshape((NX * NX, 1)),
-        g[N * NZ :],
+        ca.DM(H_N).reshape((nx * nx, 1)),
+        g[N * nz :],
         ca.horzcat(*J_k[::-1]),
         ca.horzcat(*b_k[::-1]),
         ca.horzcat(*g_k[::-1]),
     )
     flip = list(range(N - 1, -1, -1))
     X_next, Z, Pi = fwd.mapaccum("sqp_riccati_fwd_all", N)(
-        x0, Ks[:, flip], J_all, ca.reshape(b_all, NX, N), P_next[:, flip], p_next[:, flip]
+        x0, Ks[:, flip], J_all, ca.reshape(b_all, nx, N), P_next[:, flip], p_next[:, flip]
     )
     w = ca.vertcat(ca.vec(Z), X_next[:, -1])
     return ca.Function("sqp_riccati", [J_all, b_all, g, x0], [w, ca.vec(Pi)], ["J", "b", "g", "x0"], ["w", "pi"])
@@ -180,7 +183,7 @@ class SQPSolver:
     """
 
     def __init__(self, ocp: ShootingNLP, settings: NMPCSettings) -> None:
-        N = settings.N
+        N, nx, nz = settings.N, ocp.nx, ocp.nz
         rti = RTISettings(
             **settings.shooting_fields(),
             qp_solver="hpipm-direct" if hpipm_available() else "hpipm",
@@ -192,6 +195,7 @@ class SQPSolver:
         if rti.qp_solver != "hpipm-direct":
             raise NotImplementedError("the SQP needs HPIPM called directly (CasADi 3.8.2's libhpipm)")
         self.ocp, self.N, self.settings = ocp, N, settings
+        self._nx, self._nz = nx, nz
         self.functions = build_rti_functions(ocp, N, rti, compiled=settings.compiled)
         self._buf = _Buffers(self.functions, ocp, N)
         # HPIPM starts each QP cold: warm starts from the previous QP's primal (or primal-dual)
@@ -200,26 +204,29 @@ class SQPSolver:
         # Views: interval Jacobians (N, 16, 12) as stored (column-major blocks), offsets (N, 12),
         # the interval variables z_k (N, 16) and the next states xs_{k+1} (N, 12) of an iterate.
         b = self._buf
-        self._J = b.A.reshape(N, NZ, NX)
-        self._b = b.lba.reshape(N, NX)
-        self._next = (np.arange(1, N + 1)[:, None] * NZ + np.arange(NX)).ravel()
-        self._x0s = np.zeros(NX)
+        self._J = b.A.reshape(N, nz, nx)
+        self._b = b.lba.reshape(N, nx)
+        self._next = (np.arange(1, N + 1)[:, None] * nz + np.arange(nx)).ravel()
+        self._x0s = np.zeros(nx)
         # The bounds-free QP: the Riccati Function on the same buffers.
-        xs, v = ca.SX.sym("xs", NX), ca.SX.sym("v", NU)
+        xs, v = ca.SX.sym("xs", nx), ca.SX.sym("v", NU)
         J_sparsity = ca.jacobian(ocp.shoot(xs, v), ca.vertcat(xs, v)).sparsity()
         H = np.asarray(self.functions.H.full())
+        blocks = [H[:nz, :nz]] * N + [H[N * nz :, N * nz :]]
+        if not np.array_equal(H, scipy.linalg.block_diag(*blocks)):
+            raise ValueError("the SQP's Riccati recursion needs a cost Hessian of equal stage blocks")
         riccati, used_c = maybe_compile(build_riccati(H, N, J_sparsity), settings.compiled)
         # The cost 0.5 w' H w + g' w from its stage blocks (equal) and terminal block.
-        self._H_k, self._H_N = H[:NZ, :NZ].copy(), H[N * NZ :, N * NZ :].copy()
+        self._H_k, self._H_N = H[:nz, :nz].copy(), H[N * nz :, N * nz :].copy()
         self._riccati_compiled = used_c
-        self._w_eq, self._pi_eq = np.zeros(ocp.n_w), np.zeros(NX * N)
+        self._w_eq, self._pi_eq = np.zeros(ocp.n_w), np.zeros(nx * N)
         self._ric_buf, self._riccati = riccati.buffer()
         for i, a in enumerate((b.A, b.lba, b.g, self._x0s)):
             self._ric_buf.set_arg(i, memoryview(a))
         self._ric_buf.set_res(0, memoryview(self._w_eq))
         self._ric_buf.set_res(1, memoryview(self._pi_eq))
         bounded = np.flatnonzero(np.isfinite(ocp.lbw) | np.isfinite(ocp.ubw))
-        self._bounded = bounded[bounded >= NX]
+        self._bounded = bounded[bounded >= nx]
         self._lo, self._hi = ocp.lbw[self._bounded], ocp.ubw[self._bounded]
 
     @property
@@ -237,8 +244,9 @@ class SQPSolver:
         b = self._buf
         b.prep()
         w = b.w_bar
-        F = np.einsum("kji,kj->ki", self._J, w[: self.N * NZ].reshape(self.N, NZ)) + self._b
-        return np.concatenate([w[:NX] - self._x0s, (F.ravel() - w[self._next])])
+        N, nx, nz = self.N, self._nx, self._nz
+        F = np.einsum("kji,kj->ki", self._J, w[: N * nz].reshape(N, nz)) + self._b
+        return np.concatenate([w[:nx] - self._x0s, (F.ravel() - w[self._next])])
 
     def _qp(self) -> tuple[int, int, np.ndarray]:
         """Solve the QP at the current linearisation into ``buf.w``; (status, HPIPM iterations, pi).
@@ -256,8 +264,8 @@ class SQPSolver:
 
     def _hess_times(self, w: np.ndarray) -> np.ndarray:
         """H w, from the stage blocks."""
-        n = self.N * NZ
-        return np.concatenate([(w[:n].reshape(self.N, NZ) @ self._H_k).ravel(), self._H_N @ w[n:]])
+        n = self.N * self._nz
+        return np.concatenate([(w[:n].reshape(self.N, self._nz) @ self._H_k).ravel(), self._H_N @ w[n:]])
 
     def _cost(self, w: np.ndarray) -> float:
         return float(w @ (0.5 * self._hess_times(w) + self._buf.g))
@@ -300,7 +308,7 @@ class SQPSolver:
             riccati_qps += k == 0 and code == 0
             if code != 0 or not np.isfinite(b.w).all():
                 return result(w_bar, False, f"QP failed: hpipm status {code}", it)
-            pi = pi_flat.reshape(self.N, NX)
+            pi = pi_flat.reshape(self.N, self._nx)
             step = b.w - w_bar
             c_max = c.max()
             if c_max <= tol and np.abs(step).max() <= tol:
