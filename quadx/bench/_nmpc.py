@@ -42,6 +42,7 @@ from quadx.compile_cache import cache_dir, find_compiler
 from quadx.errors import CompileError
 from quadx.model import build_model, fold_params, make_step
 from quadx.mpc import NMPC, NMPCSettings, build_shooting_nlp, sample_reference
+from quadx.mpc._nmpc import _WARM_IPOPT
 from quadx.params import QuadParams
 from quadx.sim import StepRecord, run_closed_loop
 from quadx.tasks import TASK_B, TASKS
@@ -135,17 +136,7 @@ register_tasks("nmpc-sqp", functools.partial(_nmpc_task, solver="sqp"), TASKS)
 
 #: IPOPT options of the tuned baseline: warm start as IPOPT's documentation describes it,
 #: everything else at IPOPT's defaults (MUMPS with its scaling, gradient-based NLP scaling).
-TUNED_IPOPT_WARM = {
-    "print_level": 0,
-    "sb": "yes",
-    "warm_start_init_point": "yes",
-    "warm_start_bound_push": 1e-9,
-    "warm_start_bound_frac": 1e-9,
-    "warm_start_slack_bound_push": 1e-9,
-    "warm_start_slack_bound_frac": 1e-9,
-    "warm_start_mult_bound_push": 1e-9,
-    "mu_init": 1e-6,
-}
+TUNED_IPOPT_WARM = {"print_level": 0, "sb": "yes", **_WARM_IPOPT, "mu_init": 1e-6}
 #: Compiler flags of the baseline's generated NLP (5.8 MB of C; -O1 builds in about 20 s).
 TUNED_FLAGS = ("-O1", "-march=native")
 

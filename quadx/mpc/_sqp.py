@@ -37,7 +37,6 @@ bounds (an interior point, each iteration itself a Riccati recursion).
 from __future__ import annotations
 
 import dataclasses
-import logging
 
 import casadi as ca
 import numpy as np
@@ -51,8 +50,6 @@ from quadx.mpc._settings import NMPCSettings
 from quadx.names import NU
 
 __all__ = ["SQPResult", "SQPSolver", "build_riccati"]
-
-log = logging.getLogger(__name__)
 
 #: Armijo constant of the merit line search.
 _ARMIJO = 1e-4
@@ -190,19 +187,22 @@ class SQPSolver:
             hpipm_mode=settings.sqp_hpipm_mode,
             qp_tol=settings.sqp_qp_tol,
             qp_max_iter=settings.sqp_qp_max_iter,
+            # HPIPM starts each QP cold: warm starts from the previous QP's primal (or
+            # primal-dual) solution stall next to active state bounds (task A with a 10 deg tilt
+            # limit: HPIPM at its iteration limit or minimum step in up to half the steps).
             qp_warm_start=False,
         )
         if rti.qp_solver != "hpipm-direct":
-            raise NotImplementedError("the SQP needs HPIPM called directly (CasADi 3.8.2's libhpipm)")
+            raise RuntimeError(
+                f"NMPCSettings(solver='sqp') needs CasADi's HPIPM library called directly, not available with "
+                f"CasADi {ca.__version__}: use solver='ipopt' or 'fatrop'"
+            )
         self.ocp, self.N, self.settings = ocp, N, settings
         self._nx, self._nz = nx, nz
         self.functions = build_rti_functions(ocp, N, rti, compiled=settings.compiled)
         self._buf = _Buffers(self.functions, ocp, N)
-        # HPIPM starts each QP cold: warm starts from the previous QP's primal (or primal-dual)
-        # solution stall next to active state bounds (task A with a 10 deg tilt limit: HPIPM
-        # at its iteration limit or minimum step in up to half the steps).
-        # Views: interval Jacobians (N, 16, 12) as stored (column-major blocks), offsets (N, 12),
-        # the interval variables z_k (N, 16) and the next states xs_{k+1} (N, 12) of an iterate.
+        # Views: interval Jacobians (N, nz, nx) as stored (column-major blocks), offsets (N, nx);
+        # indices of the next states xs_{k+1} (N nx) in an iterate.
         b = self._buf
         self._J = b.A.reshape(N, nz, nx)
         self._b = b.lba.reshape(N, nx)
@@ -240,7 +240,7 @@ class SQPSolver:
 
     # ------------------------------------------------------------------ pieces
     def _linearise(self) -> np.ndarray:
-        """Linearise at ``buf.w`` (copied to ``buf.w_bar``); the gaps there (12 (N + 1),)."""
+        """Linearise at ``buf.w`` (copied to ``buf.w_bar``); the gaps there (nx (N + 1),)."""
         b = self._buf
         b.prep()
         w = b.w_bar
