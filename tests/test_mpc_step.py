@@ -181,7 +181,10 @@ def test_a_plain_callable_reference_is_adapted(crazyflie, name):
 
 
 def test_each_settings_class_holds_only_what_its_controller_uses():
-    """One base with the shared problem; the RTI has no IPOPT fields, the NMPC no QP fields."""
+    """One base with the shared problem; the RTI has no IPOPT fields, the NMPC no RTI QP fields.
+
+    The NMPC's own solvers' fields (FATROP's, the SQP's ``sqp_*``) are named apart from the RTI's.
+    """
     from dataclasses import fields
 
     from quadx.mpc import MPCSettings, ShootingSettings
@@ -194,7 +197,8 @@ def test_each_settings_class_holds_only_what_its_controller_uses():
     assert names[MPCSettings] == base
     assert names[ShootingSettings] - base == {"substeps", "input_scale", "state_scale", "compiled"}
     assert names[NMPCSettings] - names[ShootingSettings] == {
-        "tol", "max_iter", "mu_init_warm", "warm_start", "block_derivatives", "max_wall_time_s", "ipopt_options"
+        "solver", "tol", "max_iter", "mu_init_warm", "warm_start", "block_derivatives", "max_wall_time_s",
+        "ipopt_options", "fatrop_mu_init_warm", "fatrop_options", "sqp_qp_tol", "sqp_qp_max_iter", "sqp_hpipm_mode",
     }  # fmt: skip
     assert names[RTISettings] - names[ShootingSettings] == {
         "qp_solver", "hpipm_mode", "qp_max_iter", "qp_tol", "qp_warm_start", "qp_options"

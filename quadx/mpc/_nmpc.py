@@ -175,28 +175,35 @@ class NMPC(ShootingStep):
             self._bind_buffers()
 
     def _bind_buffers(self) -> None:
-        """Bind numpy arrays to the nlpsol Functions' inputs and outputs (``Function.buffer``).
+        """Make the numpy arrays that the nlpsol Functions' buffers read and write.
 
-        A solve then copies the start point in and the solution out, with no DM conversions
-        (0.3 ms per call on task B against positional DMs).
+        With ``Function.buffer`` a solve copies the start point in and the solution out, with no
+        DM conversions (0.2-0.3 ms per call on task B against positional DMs).
         """
         ocp = self.ocp
         n_w, n_g, n_p = ocp.n_w, ocp.n_g, int(ocp.nlp["p"].numel())
         self._in = [np.zeros(n_w), np.zeros(n_p), ocp.lbw.astype(float), ocp.ubw.astype(float)]
         self._in += [np.zeros(n_g), np.zeros(n_g), np.zeros(n_w), np.zeros(n_g)]
         self._out = [np.zeros(n_w), np.zeros(1), np.zeros(n_g), np.zeros(n_w), np.zeros(n_g), np.zeros(n_p)]
-        self._calls = {}
-        for warm, solver in ((False, self._cold), (True, self.solver)):
+        self._calls: dict[int, tuple[ca.Function, Any, Any]] = {}
+        self._buffer(self._cold)
+        self._buffer(self.solver)
+
+    def _buffer(self, solver: ca.Function) -> tuple[Any, Any]:
+        """``(buffer, call)`` of ``solver`` bound to the arrays, made once per solver object."""
+        entry = self._calls.get(id(solver))
+        if entry is None or entry[0] is not solver:
             buf, call = solver.buffer()
             for i, a in enumerate(self._in):
                 buf.set_arg(i, memoryview(a))
             for i, a in enumerate(self._out):
                 buf.set_res(i, memoryview(a))
-            self._calls[warm] = (buf, call)
+            entry = self._calls[id(solver)] = (solver, buf, call)
+        return entry[1], entry[2]
 
     def _nlpsol_call(self, warm: bool, w0, p, lam_x0, lam_g0) -> tuple[tuple | None, dict]:
         """One ``nlpsol`` solve from (w0, lam_x0, lam_g0) with parameters p: ``((w, lam_x, lam_g), stats)``."""
-        buf, call = self._calls[warm]
+        buf, call = self._buffer(self.solver if warm else self._cold)
         for a, v in zip((self._in[0], self._in[1], self._in[6], self._in[7]), (w0, p, lam_x0, lam_g0), strict=True):
             a[:] = v
         call()
