@@ -103,16 +103,16 @@ class _LateInfeasible:
 @pytest.fixture
 def checked_times(monkeypatch) -> list[np.ndarray]:
     """The times the MPC step hands to the thrust check, call by call."""
-    import quadx.mpc._step as step
+    from quadx.reference import ThrustCheck
 
     seen: list[np.ndarray] = []
-    real = step.check_thrust
+    real = ThrustCheck.rows
 
-    def recording(params, times, a):
-        seen.append(np.array(times))
-        real(params, times, a)
+    def recording(self, times, a, start):
+        seen.append(np.array(times[start:]))
+        real(self, times, a, start)
 
-    monkeypatch.setattr(step, "check_thrust", recording)
+    monkeypatch.setattr(ThrustCheck, "rows", recording)
     return seen
 
 

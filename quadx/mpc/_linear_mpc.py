@@ -58,7 +58,7 @@ import scipy.sparse as sp
 from quadx.errors import ParameterError
 from quadx.mpc._osqp import OSQPCore
 from quadx.mpc._settings import MPCSettings, check_flag, options_mapping, positive_float, positive_int
-from quadx.mpc._step import MPCStep, SolveOutcome
+from quadx.mpc._step import MPCStep, SolveOutcome, all_finite
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
 from quadx.qp import DualActiveSetSolver, MPCProblem
@@ -474,10 +474,10 @@ class LinearMPC(MPCStep):
         self._ub[:nx] = self._x0_rows
         return self._q, self._lb, self._ub
 
-    def _osqp(self, q: np.ndarray, lb: np.ndarray, ub: np.ndarray) -> tuple[np.ndarray, str, bool, int, float]:
-        """Update OSQP's vectors and solve: ``(z, status, solved, iterations, seconds)``."""
+    def _osqp(self, x: np.ndarray, X_ref: np.ndarray) -> tuple[np.ndarray, str, bool, int, float]:
+        """Form OSQP's vectors (:meth:`_vectors`), update and solve: ``(z, status, solved, iterations, seconds)``."""
         t0 = time.perf_counter()
-        self._core.update(q, lb, ub)
+        self._core.update(*self._vectors(x, X_ref))
         t1 = time.perf_counter()
         z, status, solved, iterations = self._core.solve()
         t2 = time.perf_counter()
@@ -487,17 +487,18 @@ class LinearMPC(MPCStep):
     def _solve(self, t: float, x: np.ndarray, X_ref: np.ndarray) -> SolveOutcome:
         if self._das is not None:
             return self._solve_das(x, X_ref)
-        q, lb, ub = self._vectors(x, X_ref)
         self._timing = (0.0, 0.0)
         try:
-            z, status, success, iterations, solve_s = self._osqp(q, lb, ub)
+            z, status, success, iterations, solve_s = self._osqp(x, X_ref)
         except (ValueError, RuntimeError) as exc:  # OSQP refused the data
             z, status, success, iterations, solve_s = None, f"error: {exc}", False, 0, 0.0
         update_s, qp_solve_s = self._timing
         extra = {"update_s": update_s, "qp_solve_s": qp_solve_s}
-        if success and z is not None and np.isfinite(z).all():
+        if success and z is not None and all_finite(z):
             qp = self.qp
-            U = qp.omega_h + qp.input_scale * z[qp.input_index]
+            U = z[qp.input_index]  # a copy: omega_h + input_scale * v, in place
+            U *= qp.input_scale
+            U += qp.omega_h
             return SolveOutcome(True, status, iterations, solve_s, U, (x, z, U), extra)
         return SolveOutcome(False, status, iterations, solve_s, extra=extra)
 

@@ -68,6 +68,7 @@ from quadx.mpc._step import (
     MPCPrediction,
     ShootingStep,
     SolveOutcome,
+    all_finite,
     shooting_cold_guess,
     shooting_inputs,
 )
@@ -532,7 +533,7 @@ class RTI(ShootingStep):
         t = float(t)
         self._prepare_window(t, *self._window(t, self._psi))
 
-    def _prepare_window(self, t: float, times: np.ndarray, X_ref: np.ndarray) -> None:
+    def _prepare_window(self, t: float, times: np.ndarray | None, X_ref: np.ndarray) -> None:
         b = self._buf
         b.ref[:] = X_ref.ravel()
         b.shift[0] = 1.0 if self._warm else 0.0
@@ -578,7 +579,7 @@ class RTI(ShootingStep):
             if not stats.get("success", False):
                 code = stats.get("return_status", stats.get("unified_return_status", "?"))
                 return False, f"QP failed: {self.settings.qp_solver} status {code}", iterations, feedback_s
-        if not np.isfinite(b.w).all():
+        if not all_finite(b.w):
             return False, "QP failed: non-finite solution", iterations, feedback_s
         return True, "ok", iterations, feedback_s
 
@@ -601,7 +602,7 @@ class RTI(ShootingStep):
             shooting_cold_guess(self.ocp, self.settings.N, x, self._buf.w)
             self._prepared = None
         if self._prepared is None:
-            self._prepare_window(t, t + self._offsets, X_ref)
+            self._prepare_window(t, None, X_ref)  # forgotten right after: no times needed
         self._prepared = None
         success, status, iterations, feedback_s = self.feedback(x)
         b = self._buf
@@ -663,7 +664,7 @@ class RTI(ShootingStep):
                 raise RuntimeError(f"RTI.solve_sqp: {status}")
             self._warm = True
             if np.max(np.abs(b.w - w_old)) < tol:
-                self._plan = (times, X_ref, b.w.copy())
+                self._keep_plan(times, X_ref, b.w.copy())
                 self._prepared = None
                 return self.prediction
         raise RuntimeError(f"RTI.solve_sqp did not converge in {max_iter} iterations")

@@ -30,23 +30,34 @@ from typing import Any
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.model import build_model, check_state
+from quadx.model import THETA_LIMIT, build_model, check_state
 from quadx.mpc._fallback import PlanFallback
 from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._settings import MPCSettings, weight_matrix
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
-from quadx.reference import Reference, as_reference, check_thrust, hover_reference
+from quadx.reference import Reference, ReferenceWindow, ThrustCheck, as_reference, hover_reference, reference_window
 from quadx.sim import Controller, StepRecord
 
-__all__ = ["MPCPrediction", "MPCStep", "ShootingStep", "SolveOutcome", "lqr_terminal_cost", "pad_state_weight"]
+__all__ = [
+    "MPCPrediction",
+    "MPCStep",
+    "ShootingStep",
+    "SolveOutcome",
+    "all_finite",
+    "lqr_terminal_cost",
+    "pad_state_weight",
+]
 
 log = logging.getLogger(__name__)
 
 _IPSI = STATE_INDEX["psi"]
+_ITHETA = STATE_INDEX["theta"]
 _TWO_PI = 2.0 * math.pi
 #: A time within this much (s) after the last checked one counts as checked (float rounding of t + j dt).
 _CHECKED_SLACK_S = 1e-9
+#: Whether a trajectory's window runs compiled C, for controllers without a ``compiled`` setting.
+_WINDOW_COMPILED = "auto"
 #: A rotor speed within this fraction of omega_h of a limit is at the limit (StepRecord.at_limit).
 _AT_LIMIT_RTOL = 1e-6
 
@@ -159,9 +170,21 @@ def _input_index(N: int, nx: int = NX) -> np.ndarray:
     return index
 
 
+def all_finite(a: np.ndarray) -> bool:
+    """Whether every entry of the vector ``a`` is finite.
+
+    Its dot product with itself first (one BLAS call): finite means every entry is; only a
+    non-finite one (a NaN or inf, or an overflow) is looked at entry by entry.
+    """
+    return math.isfinite(a.dot(a)) or bool(np.isfinite(a).all())
+
+
 def shooting_inputs(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
     """The planned rotor speeds (N, 4), rad/s, in a shooting NLP's decision vector ``w``."""
-    return ocp.omega_h + ocp.u_scale * w[_input_index(N, ocp.nx)]
+    U = w[_input_index(N, ocp.nx)]  # a copy: the products and sums below in place
+    U *= ocp.u_scale
+    U += ocp.omega_h
+    return U
 
 
 def shooting_states(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
@@ -272,9 +295,14 @@ class MPCStep:
         if self.reference is not None:
             self._fallback.bind(self.reference)
         self._offsets = settings.dt * np.arange(settings.N + 1)
+        self._offset_list: list[float] = self._offsets.tolist()
+        self._window_of: tuple[Reference, ReferenceWindow] | None = None  # the reference's window, made once
+        self._thrust_check = ThrustCheck(params)
         self._u_lo, self._u_hi = float(params.omega_min), float(params.omega_max)
         self._at_limit_tol = _AT_LIMIT_RTOL * max(1.0, params.omega_h)
         self._build()
+        if self.reference is not None:
+            self._window_for(self.reference)  # made (and compiled) now rather than in the first call
         self.reset()
 
     # ------------------------------------------------------------------ protocol
@@ -298,7 +326,7 @@ class MPCStep:
         """
         t_call = time.perf_counter()
         t = float(t)
-        x = check_state(x, name="x", model=self._state_model)
+        x = self._checked_state(x)
         if self.reference is None:
             self._hover_here(x)
         times, X_ref = self._reference_window(t, x)
@@ -307,7 +335,7 @@ class MPCStep:
         if out.success:
             U = out.U
             self._fallback.store(U)
-            self._plan = (times, X_ref, out.plan)
+            self._keep_plan(times, X_ref, out.plan)
             u, fallback = U[0], None
         else:
             self.n_failures += 1
@@ -328,6 +356,16 @@ class MPCStep:
         extra["call_s"] = time.perf_counter() - t_call
         return u_out
 
+    def _checked_state(self, x: np.ndarray) -> np.ndarray:
+        """``x`` as :func:`quadx.model.check_state` returns it; its tests in plain floats when they pass."""
+        if self._state_model is None and type(x) is np.ndarray and x.shape == (NX,) and x.dtype == np.float64:
+            if x.flags.c_contiguous:
+                values = x.tolist()
+                # A finite sum means finite entries; a sum that overflows is looked at closer below.
+                if math.isfinite(sum(values)) and abs(values[_ITHETA]) < THETA_LIMIT:
+                    return x
+        return check_state(x, name="x", model=self._state_model)
+
     # ------------------------------------------------------------------ results
     @property
     def fallback(self) -> Controller | str | None:
@@ -341,7 +379,7 @@ class MPCStep:
             return None
         times, X_ref, plan = self._plan
         X, U = self._unpack(plan)
-        return MPCPrediction(t=times, X=X, U=U, X_ref=X_ref)
+        return MPCPrediction(t=times.copy(), X=X, U=U, X_ref=X_ref.copy())
 
     # ------------------------------------------------------------------ hooks
     def _build(self) -> None:  # pragma: no cover
@@ -370,20 +408,38 @@ class MPCStep:
         reference = self.reference
         if reference is None:
             raise ParameterError(f"{type(self).__name__} needs a reference (give one, or call it with a state)")
-        times = t + self._offsets
+        made = self._window_of
+        window = made[1] if made is not None and made[0] is reference else self._window_for(reference)
+        offsets = self._offset_list
+        last = t + offsets[-1]  # times[-1], as a float
         checked = self._checked_until + _CHECKED_SLACK_S
-        if self.settings.check_reference and times[-1] > checked:
-            X_ref, A = reference.evaluate(times)
-            k = int(np.searchsorted(times, checked, side="right"))  # the times not checked before
-            check_thrust(self.params, times[k:], A[k:])
-            self._checked_until = float(times[-1])
+        if self.settings.check_reference and last > checked:
+            times, X_ref, A = window(t)
+            k = len(offsets) - 1  # the times not checked before: times[k:] (a slide by dt adds one)
+            while k > 0 and t + offsets[k - 1] > checked:
+                k -= 1
+            self._thrust_check.rows(times, A, k)
+            self._checked_until = last
         else:
-            X_ref = reference.sample(times)
+            times, X_ref, _ = window(t, acceleration=False)
         if psi is not None:
             turns = round((psi - float(X_ref[0, _IPSI])) / _TWO_PI)
             if turns:
                 X_ref[:, _IPSI] += _TWO_PI * turns
         return times, X_ref
+
+    def _window_for(self, reference: Reference) -> ReferenceWindow:
+        """The window of ``reference`` along the horizon, made once per reference."""
+        compiled = getattr(self.settings, "compiled", _WINDOW_COMPILED)
+        window = reference_window(reference, self._offsets, compiled=compiled)
+        self._window_of = (reference, window)
+        return window
+
+    def _keep_plan(self, times: np.ndarray, X_ref: np.ndarray, plan: Any) -> None:
+        """Keep a successful solve's window (the window's own arrays, held) and plan."""
+        self._plan = (times, X_ref, plan)
+        if self._window_of is not None:
+            self._window_of[1].hold()
 
     def _hover_here(self, x: np.ndarray) -> None:
         """Without a reference: hover where the vehicle is now (``x``), and bind the fallback to it."""

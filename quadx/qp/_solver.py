@@ -127,16 +127,11 @@ class DualActiveSetSolver:
         self.library: Path = build_library(self.source, flags=HOST_FLAGS, directory=directory)
         self.warm_start = bool(warm_start)
         lib = ctypes.CDLL(str(self.library))
+        # quadx_qp_solve(work, x0, xref, warm, u, info): called with ctypes objects of exactly
+        # these types (c_void_p, c_void_p, c_void_p, c_int, c_void_p, c_void_p), built once, so
+        # no argtypes conversion runs per call.
         self._fn = lib.quadx_qp_solve
         self._fn.restype = ctypes.c_int
-        self._fn.argtypes = [
-            ctypes.c_void_p,
-            ctypes.c_void_p,
-            ctypes.c_void_p,
-            ctypes.c_int,
-            ctypes.c_void_p,
-            ctypes.c_void_p,
-        ]
         lib.quadx_qp_work_bytes.restype = ctypes.c_ulong
         self._lib = lib
         real = np.float32 if precision == "single" else np.float64
@@ -152,11 +147,12 @@ class DualActiveSetSolver:
         self._active = np.ctypeslib.as_array(self._info.active)
         self._upper = np.ctypeslib.as_array(self._info.upper)
         pointer = ctypes.c_void_p
-        self._args = (pointer(work_ptr), pointer(self._x0.ctypes.data), pointer(self._xref.ctypes.data))
-        self._out = (pointer(self._u_real.ctypes.data), pointer(ctypes.addressof(self._info)))
-        self._warm_flag = (ctypes.c_int(0), ctypes.c_int(1))
-        self._nx, self._shape_ref = nx, (N + 1, nx)
+        args = (pointer(work_ptr), pointer(self._x0.ctypes.data), pointer(self._xref.ctypes.data))
+        out = (pointer(self._u_real.ctypes.data), pointer(ctypes.addressof(self._info)))
+        self._calls = tuple((*args, ctypes.c_int(flag), *out) for flag in (0, 1))  # cold, warm
+        self._nx, self._shape_x, self._shape_ref = nx, (nx,), (N + 1, nx)
         self._same = self._u is self._u_real
+        self._none = (self._active[:0], self._upper[:0])  # the report of a solve without active bounds
 
     def reset(self) -> None:
         """Forget the previous active set.
@@ -186,16 +182,19 @@ class DualActiveSetSolver:
         ParameterError
             A wrong shape, or a non-finite entry (or one beyond the build's real type).
         """
-        if np.shape(x0) != (self._nx,):
+        ndarray = np.ndarray
+        if (x0.shape if type(x0) is ndarray else np.shape(x0)) != self._shape_x:
             raise ParameterError(f"x0 must have shape ({self._nx},), got {np.shape(x0)}")
-        if np.shape(X_ref) != self._shape_ref:
+        if (X_ref.shape if type(X_ref) is ndarray else np.shape(X_ref)) != self._shape_ref:
             raise ParameterError(f"X_ref must have shape {self._shape_ref} (N + 1 samples), got {np.shape(X_ref)}")
         self._x0[:] = x0  # a value beyond a float build's range becomes inf: reported below
         self._xref[:] = X_ref
-        code = self._fn(*self._args, self._warm_flag[self.warm_start if warm is None else bool(warm)], *self._out)
+        code = self._fn(*self._calls[self.warm_start if warm is None else bool(warm)])
         if code == 2:
             raise ParameterError("x0 or X_ref has a non-finite entry (NaN or inf, or beyond the build's real type)")
         if not self._same:
             self._u[:] = self._u_real
-        n = self._info.n_active
-        return QPSolution(self._u, STATUS_NAMES[code], self._info.changes, self._active[:n], self._upper[:n])
+        info = self._info
+        n = info.n_active
+        active, upper = (self._active[:n], self._upper[:n]) if n else self._none
+        return QPSolution(self._u, STATUS_NAMES[code], info.changes, active, upper)

@@ -19,7 +19,7 @@ for thrust (:func:`check_reference`), not for tilt, rate or rotor-speed limits.
 """
 
 from quadx.errors import InfeasibleReferenceError
-from quadx.reference._feasibility import check_reference, check_thrust
+from quadx.reference._feasibility import ThrustCheck, check_reference, check_thrust
 from quadx.reference._interpolated import InterpolatedReference, reference_from_arrays
 from quadx.reference._protocol import CallableReference, Reference, SampledReference, as_reference, sample_reference
 from quadx.reference._setpoints import (
@@ -37,18 +37,23 @@ from quadx.reference._trajectories import (
     figure8_reference,
     helix_reference,
 )
+from quadx.reference._window import FunctionWindow, GenericWindow, ReferenceWindow, reference_window
 
 __all__ = [
     "CallableReference",
     "CircleReference",
     "FigureEightReference",
+    "FunctionWindow",
+    "GenericWindow",
     "HelixReference",
     "InfeasibleReferenceError",
     "InterpolatedReference",
     "PointReference",
     "Reference",
+    "ReferenceWindow",
     "SampledReference",
     "StepReference",
+    "ThrustCheck",
     "as_reference",
     "check_reference",
     "check_thrust",
@@ -58,6 +63,7 @@ __all__ = [
     "hover_reference",
     "point_reference",
     "reference_from_arrays",
+    "reference_window",
     "sample_reference",
     "step_reference",
 ]

@@ -9,7 +9,7 @@ from quadx.params import QuadParams
 from quadx.reference._checks import times_array
 from quadx.reference._protocol import as_reference
 
-__all__ = ["check_reference", "check_thrust"]
+__all__ = ["ThrustCheck", "check_reference", "check_thrust"]
 
 #: Up to this many times, :func:`check_thrust` tests them one by one.
 _FEW = 8
@@ -58,7 +58,8 @@ def check_thrust(params: QuadParams, times: np.ndarray, a: np.ndarray) -> None:
     ``a`` (n, 3), m/s^2, at ``times`` (n,), s.
 
     The test of :func:`check_reference` on accelerations already evaluated (the MPCs' step
-    samples its horizon once and checks only the times it has not checked before).
+    samples its horizon once and checks only the times it has not checked before, with a
+    :class:`ThrustCheck` made once).
 
     Parameters
     ----------
@@ -74,27 +75,92 @@ def check_thrust(params: QuadParams, times: np.ndarray, a: np.ndarray) -> None:
     InfeasibleReferenceError
         Naming the first time, the thrust needed and the range available.
     """
-    lo = 4.0 * params.c_T * params.omega_min**2
-    hi = 4.0 * params.c_T * params.omega_max**2
-    m, g = params.m, params.g
-    # Compare m^2 |a + [0, 0, g]|^2 with the squared limits (thrust need squared: no square roots).
-    lo_sq, hi_sq = (lo * (1 - 1e-9) / m) ** 2, (hi * (1 + 1e-9) / m) ** 2
-    if a.shape[0] <= _FEW:  # the sliding window's few new times: plain floats beat numpy's call overhead
-        rows = enumerate(a.tolist())
-        bad = [k for k, (ax, ay, az) in rows if not lo_sq <= ax * ax + ay * ay + (az + g) ** 2 <= hi_sq]
-        if not bad:
-            return
-        k = bad[0]
-    else:
-        b = a + np.array([0.0, 0.0, g])
-        need_sq = np.einsum("ij,ij->i", b, b)
-        out = (need_sq > hi_sq) | (need_sq < lo_sq)
-        if not out.any():
-            return
-        k = int(np.argmax(out))
-    need = m * float(np.linalg.norm(a[k] + np.array([0.0, 0.0, g])))
-    raise InfeasibleReferenceError(
-        f"the reference needs {need:.3g} N of thrust at t = {times[k]:.4g} s, but the rotors give "
-        f"{lo:.3g} to {hi:.3g} N (4 c_T omega^2 for omega in [omega_min, omega_max] = "
-        f"[{params.omega_min:g}, {params.omega_max:g}] rad/s); slow the reference down"
-    )
+    ThrustCheck(params)(times, a)
+
+
+class ThrustCheck:
+    """:func:`check_thrust` for one vehicle.
+
+    Its thrust range is worked out once.
+
+    Parameters
+    ----------
+    params : QuadParams
+        The vehicle.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> check = ThrustCheck(QuadParams.preset("crazyflie"))
+    >>> check(np.array([0.0]), np.zeros((1, 3)))  # hover needs m g: feasible
+    """
+
+    def __init__(self, params: QuadParams) -> None:
+        self.params = params
+        self._lo = 4.0 * params.c_T * params.omega_min**2
+        self._hi = 4.0 * params.c_T * params.omega_max**2
+        m, self._g = params.m, params.g
+        # Compare m^2 |a + [0, 0, g]|^2 with the squared limits (thrust need squared: no square roots).
+        self._lo_sq, self._hi_sq = (self._lo * (1 - 1e-9) / m) ** 2, (self._hi * (1 + 1e-9) / m) ** 2
+
+    def __call__(self, times: np.ndarray, a: np.ndarray) -> None:
+        """Raise if the accelerations need infeasible thrust.
+
+        ``a`` (n, 3), m/s^2, at ``times`` (n,), s.
+
+        Parameters
+        ----------
+        times : numpy.ndarray, shape (n,)
+            The times of ``a``, s (named in the error).
+        a : numpy.ndarray, shape (n, 3)
+            Reference accelerations, m/s^2.
+
+        Raises
+        ------
+        InfeasibleReferenceError
+            Naming the first time, the thrust needed and the range available.
+        """
+        self.rows(times, a, 0)
+
+    def rows(self, times: np.ndarray, a: np.ndarray, start: int) -> None:
+        """:meth:`__call__` on the rows from ``start`` on.
+
+        ``times[start:]`` and ``a[start:]``: a sliding window's new times.
+
+        Parameters
+        ----------
+        times : numpy.ndarray, shape (n,)
+            The times of ``a``, s (named in the error).
+        a : numpy.ndarray, shape (n, 3)
+            Reference accelerations, m/s^2.
+        start : int
+            The first row to check.
+
+        Raises
+        ------
+        InfeasibleReferenceError
+            Naming the first time, the thrust needed and the range available.
+        """
+        g, lo_sq, hi_sq = self._g, self._lo_sq, self._hi_sq
+        if a.shape[0] - start <= _FEW:  # the sliding window's few new times: plain floats beat numpy's calls
+            k = start
+            for ax, ay, az in a[start:].tolist():
+                if not lo_sq <= ax * ax + ay * ay + (az + g) ** 2 <= hi_sq:
+                    break
+                k += 1
+            else:
+                return
+        else:
+            b = a[start:] + np.array([0.0, 0.0, g])
+            need_sq = np.einsum("ij,ij->i", b, b)
+            out = (need_sq > hi_sq) | (need_sq < lo_sq)
+            if not out.any():
+                return
+            k = start + int(np.argmax(out))
+        params, lo, hi = self.params, self._lo, self._hi
+        need = params.m * float(np.linalg.norm(a[k] + np.array([0.0, 0.0, g])))
+        raise InfeasibleReferenceError(
+            f"the reference needs {need:.3g} N of thrust at t = {times[k]:.4g} s, but the rotors give "
+            f"{lo:.3g} to {hi:.3g} N (4 c_T omega^2 for omega in [omega_min, omega_max] = "
+            f"[{params.omega_min:g}, {params.omega_max:g}] rad/s); slow the reference down"
+        )

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -19,6 +20,7 @@ import numpy as np
 from quadx.names import NX, STATE_INDEX
 from quadx.reference._checks import finite, times_array, vec3
 from quadx.reference._protocol import SampledReference
+from quadx.reference._window import FunctionWindow
 
 __all__ = [
     "CircleReference",
@@ -75,6 +77,21 @@ class _Trajectory(SampledReference):
         t = times_array(times)
         ev = self._evaluator(t.size)(t)
         return ev.X.copy(), ev.A.copy()
+
+    def window(self, offsets, *, compiled: bool | Literal["auto"] = False) -> FunctionWindow:
+        """The trajectory along a horizon: ``window(t)`` at ``t + offsets`` in one evaluation.
+
+        A new :class:`quadx.reference.FunctionWindow` (its own arrays), equal bit for bit to
+        ``evaluate(t + offsets)``.
+
+        Parameters
+        ----------
+        offsets : array_like, shape (n,)
+            Non-decreasing offsets from the window's time, s.
+        compiled : bool or "auto"
+            Evaluate compiled C (see :func:`quadx.compile_cache.maybe_compile`).
+        """
+        return FunctionWindow(_function(self), offsets, compiled=compiled)
 
     def _evaluator(self, n: int) -> _MappedEvaluator:
         """The evaluator for n times, made once per trajectory object and n (kept on the object)."""
