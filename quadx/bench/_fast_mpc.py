@@ -6,8 +6,12 @@ RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`, HPIPM) and the linear MPC
 
 ``median_ms`` etc. are per-step times of the solver work (``StepRecord.solve_s``): for the RTI
 the preparation (shift, linearisation, QP assembly) plus the feedback (QP solve), for the linear
-MPC the QP vector update plus the OSQP solve. ``call_median_ms`` is the whole controller call
-(reference sampling and its thrust check, bookkeeping). The time split:
+MPC the QP vector update (forming q, l, u from the state and the window, and handing them to
+OSQP) plus the OSQP solve. ``call_median_ms`` is the whole controller call. What the call adds
+to the solve (medians over the steps): ``call_minus_solve_median_ms``, split into
+``window_median_ms`` (the state check and the reference window with its thrust check,
+``StepRecord.extra["window_s"]``) and ``rest_median_ms`` (the rest: the solve's own
+bookkeeping, the fallback and plan, the clip and the record). The time split of the solve:
 
 - RTI (QP by HPIPM called directly): ``prepare_median_ms`` (shift, linearisation and QP
   assembly, one compiled Function), ``feedback_median_ms`` (the QP), split into
@@ -17,7 +21,7 @@ MPC the QP vector update plus the OSQP solve. ``call_median_ms`` is the whole co
   call allowed zero iterations: copying the QP and creating HPIPM's workspace, on every call) and
   with its OSQP plugin (``osqp_plugin_*``).
 - Linear MPC: ``linearisation_ms`` (once, at construction: Jacobians and ``c2d``),
-  ``qp_update_median_ms`` (q, l, u into OSQP), ``qp_solve_median_ms``.
+  ``qp_update_median_ms`` (q, l, u formed and handed to OSQP), ``qp_solve_median_ms``.
 - Linear MPC on the exact dual active set (``linear-mpc-das/task-b``, :mod:`quadx.qp`, double
   precision, warm-started): the same figures (``qp_update_median_ms`` is 0: the binding copies
   the state and window into the C solver's buffers as part of the solve), ``mean_iterations``
@@ -25,7 +29,8 @@ MPC the QP vector update plus the OSQP solve. ``call_median_ms`` is the whole co
   (``das_single_*``) and, measured in the same process on the same task as the peer, TinyMPC's
   Python API (``tinympc_python_*``: ADMM with rho 0.1, passed Q - rho I and R - rho I since it
   adds rho to both; its terminal weight is its own Riccati matrix, not the task's 10 Q, which
-  it cannot take; solved once at the start before its plans are read).
+  it cannot take; solved once at the start before its plans are read;
+  ``tinympc_python_call_median_ms`` its whole call: the window sampled, the solve, the clip).
 """
 
 from __future__ import annotations
@@ -47,6 +52,18 @@ from quadx.tasks import TASK_B, TASKS
 
 def _median_ms(records, key: str) -> float:
     return float(np.median([r.extra[key] for r in records]) * 1e3)
+
+
+def _call_split(records) -> dict:
+    """Where the call goes beyond the solve: medians over the steps, ms."""
+    call = np.array([r.extra["call_s"] for r in records])
+    solve = np.array([r.solve_s for r in records])
+    window = np.array([r.extra["window_s"] for r in records])
+    return {
+        "call_minus_solve_median_ms": float(np.median(call - solve) * 1e3),
+        "window_median_ms": float(np.median(window) * 1e3),
+        "rest_median_ms": float(np.median(call - solve - window) * 1e3),
+    }
 
 
 def _run(params, controller, reference, x0, steps) -> tuple[dict, list]:
@@ -108,6 +125,7 @@ def _rti_task(name: str, quick: bool = False) -> dict:
         horizon=TASK_B.horizon,
         prepare_median_ms=_median_ms(records, "prepare_s"),
         feedback_median_ms=_median_ms(records, "feedback_s"),
+        **_call_split(records),
     )
     if "qp_copy_s" in records[0].extra:
         figures.update(
@@ -151,6 +169,7 @@ def _linear_task(name: str, quick: bool = False) -> dict:
         linearisation_ms=linearisation_s * 1e3,
         qp_update_median_ms=_median_ms(ok, "update_s"),
         qp_solve_median_ms=_median_ms(ok, "qp_solve_s"),
+        **_call_split(records),
     )
     return figures
 
@@ -204,6 +223,7 @@ class _TinyMPCPeer:
         self.last_step = StepRecord()
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
+        t_call = time.perf_counter()
         X_ref = self.reference.sample(t + self._offsets)
         t0 = time.perf_counter()
         self.solver.set_x0(np.asarray(x, dtype=float))
@@ -216,6 +236,7 @@ class _TinyMPCPeer:
         self.last_step = StepRecord(
             "solved" if solution.solved else "not solved", bool(solution.solved), int(solution.iter), solve_s
         )
+        self.last_step.extra["call_s"] = time.perf_counter() - t_call
         return u
 
 
@@ -233,6 +254,7 @@ def _tinympc_figures(mpc: LinearMPC, params, reference, x0, steps) -> dict:
     return {
         "tinympc_python_version": version("tinympc"),
         "tinympc_python_median_ms": figures["median_ms"],
+        "tinympc_python_call_median_ms": figures["call_median_ms"],
         "tinympc_python_mean_iterations": figures["mean_iterations"],
         "tinympc_python_rmse_m": figures["rmse_m"],
         "tinympc_python_failures": figures["failures"],
@@ -255,6 +277,7 @@ def bench_linear_mpc_das_task_b(quick: bool = False) -> dict:
         qp_variables=int(mpc.qp.input_index.size),
         qp_update_median_ms=_median_ms(ok, "update_s"),
         qp_solve_median_ms=_median_ms(ok, "qp_solve_s"),
+        **_call_split(records),
         max_active_bounds=int(max(r.extra.get("active_bounds", 0) for r in records)),
         baselines={
             "das_single_median_ms": single_figures["median_ms"],

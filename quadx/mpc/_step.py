@@ -103,7 +103,9 @@ class SolveOutcome:
     plan : object
         What :meth:`MPCStep._unpack` turns into the predicted states (kept, not copied).
     extra : dict
-        Controller-specific figures for :attr:`quadx.sim.StepRecord.extra` (``call_s`` is added).
+        Controller-specific figures for :attr:`quadx.sim.StepRecord.extra`; the step adds
+        ``window_s`` (from the call's start to the reference window ready: the state check, the
+        window, its thrust check and yaw, s) and ``call_s`` (the whole call, s).
     """
 
     __slots__ = ("U", "extra", "iterations", "plan", "solve_s", "status", "success")
@@ -247,7 +249,9 @@ class MPCStep:
     nx : int
         Length of the state the controller is called with: 12, or 16 with motor states.
     last_step : StepRecord
-        Of the latest call.
+        Of the latest call; its ``extra`` has the controller's figures, ``window_s`` (the state
+        check and the reference window with its thrust check, s) and ``call_s`` (the whole
+        call, s).
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
     """
@@ -330,6 +334,7 @@ class MPCStep:
         if self.reference is None:
             self._hover_here(x)
         times, X_ref = self._reference_window(t, x)
+        t_window = time.perf_counter()
         out = self._solve(t, x, X_ref)
         self.n_solves += 1
         if out.success:
@@ -353,6 +358,7 @@ class MPCStep:
         self.last_step = StepRecord(
             out.status, out.success, int(out.iterations), out.solve_s, fallback, saturated, at_limit, extra
         )
+        extra["window_s"] = t_window - t_call
         extra["call_s"] = time.perf_counter() - t_call
         return u_out
 
