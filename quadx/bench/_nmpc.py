@@ -284,6 +284,7 @@ class OptiNMPC:
 
     def __call__(self, t: float, x: np.ndarray) -> np.ndarray:
         """Solve for state ``x`` (12,) at time ``t`` (s); rotor speeds (4,), rad/s."""
+        t_call = time.perf_counter()
         N, opti = self.settings.N, self.opti
         opti.set_value(self.x0, x)
         opti.set_value(self.ref, sample_reference(self.reference, t + self.settings.dt * np.arange(N + 1)).T)
@@ -306,7 +307,9 @@ class OptiNMPC:
         self.last_step = StepRecord(
             status=str(stats["return_status"]), success=ok, iterations=int(stats["iter_count"]), solve_s=solve_s
         )
-        return np.clip(U[:, 0], self.omega_min, self.omega_max)
+        u = np.clip(U[:, 0], self.omega_min, self.omega_max)
+        self.last_step.extra["call_s"] = time.perf_counter() - t_call  # the figures' call_median_ms
+        return u
 
 
 @register("nmpc-opti-baseline/task-b")
