@@ -226,3 +226,31 @@ def test_the_state_check_in_floats_returns_what_check_state_returns(crazyflie):
         fast, plain = mpc._checked_state(y), check_state(y, name="x")
         np.testing.assert_array_equal(fast, plain)
         assert fast.dtype == plain.dtype and fast.flags.c_contiguous
+
+
+@pytest.mark.parametrize("compiled", [False, "auto"])
+def test_the_shooting_read_out_is_numpys_bit_for_bit(compiled):
+    from quadx.mpc._step import ShootingReadout, shooting_inputs
+
+    rti = _controllers()["rti"](TASK_B.params(), TASK_B.reference())
+    N, ocp = rti.settings.N, rti.ocp
+    w = np.zeros(ocp.n_w)
+    readout = ShootingReadout(ocp, N, w, compiled=compiled)
+    rng = np.random.default_rng(3)
+    w[:] = rng.normal(size=w.size)
+    finite, U, copy = readout()
+    assert finite and copy is not w
+    np.testing.assert_array_equal(U, shooting_inputs(ocp, N, w.copy()))
+    np.testing.assert_array_equal(copy, w)
+    readout.keep()  # the next read-out writes the other arrays
+    kept = (U.copy(), copy.copy())
+    w[:] = rng.normal(size=w.size)
+    finite, U2, copy2 = readout()
+    assert U2 is not U and copy2 is not copy
+    np.testing.assert_array_equal(U, kept[0])
+    np.testing.assert_array_equal(copy, kept[1])
+    np.testing.assert_array_equal(U2, shooting_inputs(ocp, N, w.copy()))
+    w[5] = np.nan
+    assert not readout()[0]
+    w[5] = 1e200  # w . w overflows, yet every entry is finite
+    assert readout()[0]

@@ -66,11 +66,10 @@ from quadx.mpc._settings import (
 )
 from quadx.mpc._step import (
     MPCPrediction,
+    ShootingReadout,
     ShootingStep,
     SolveOutcome,
-    all_finite,
     shooting_cold_guess,
-    shooting_inputs,
 )
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
@@ -390,6 +389,7 @@ class _Buffers:
             self.prep_buf.set_arg(i, memoryview(a))
         for i, a in enumerate((self.w_bar, self.A, self.lba, self.g)):
             self.prep_buf.set_res(i, memoryview(a))
+        self.readout = ShootingReadout(ocp, N, self.w, compiled=fns.compiled)  # U and a copy of w, one call
         self.hpipm: HpipmOCP | None = None
         if blocks:
             r = fns.rti
@@ -579,8 +579,10 @@ class RTI(ShootingStep):
             if not stats.get("success", False):
                 code = stats.get("return_status", stats.get("unified_return_status", "?"))
                 return False, f"QP failed: {self.settings.qp_solver} status {code}", iterations, feedback_s
-        if not all_finite(b.w):
+        finite, U, w = b.readout()
+        if not finite:
             return False, "QP failed: non-finite solution", iterations, feedback_s
+        self._read = (U, w)
         return True, "ok", iterations, feedback_s
 
     # ------------------------------------------------------------------ the template's hooks
@@ -612,8 +614,8 @@ class RTI(ShootingStep):
         solve_s = self._prepare_s + feedback_s
         if success:
             self._warm, self._fail_age = True, 0
-            w = b.w.copy()
-            U = shooting_inputs(self.ocp, self.settings.N, w)
+            U, w = self._read  # read out by the feedback: kept for the plan, the next read-out writes elsewhere
+            b.readout.keep()
             return SolveOutcome(True, status, iterations, solve_s, U, w, extra)
         # Re-linearise next time at this step's (shifted) linearisation point.
         b.w[:] = b.w_bar

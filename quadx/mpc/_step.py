@@ -27,8 +27,10 @@ from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
+from quadx.compile_cache import maybe_compile
 from quadx.errors import ParameterError
 from quadx.model import THETA_LIMIT, build_model, check_state
 from quadx.mpc._fallback import PlanFallback
@@ -42,6 +44,7 @@ from quadx.sim import Controller, StepRecord
 __all__ = [
     "MPCPrediction",
     "MPCStep",
+    "ShootingReadout",
     "ShootingStep",
     "SolveOutcome",
     "all_finite",
@@ -187,6 +190,62 @@ def shooting_inputs(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
     U *= ocp.u_scale
     U += ocp.omega_h
     return U
+
+
+class ShootingReadout:
+    """A shooting NLP's solution read out in one compiled call.
+
+    From the solver's vector ``w`` (the array given, which the solver overwrites): the planned
+    rotor speeds ``U = omega_h + u_scale v`` (N, 4), rad/s, a copy of ``w`` and ``w . w`` (finite
+    exactly when every entry is, unless it overflows: then the entries are looked at). The
+    arithmetic is numpy's :func:`shooting_inputs`, operation for operation, so the values agree
+    to the last bit. Two sets of output arrays take turns: :meth:`keep` after a successful
+    solve makes the next read-out write the other set, so a kept plan stays valid.
+
+    Parameters
+    ----------
+    ocp : ShootingNLP
+        The NLP (its ``u_scale`` and ``omega_h``).
+    N : int
+        Horizon, intervals.
+    w : numpy.ndarray
+        The solver's solution vector (n_w,), read in place.
+    compiled : bool or "auto"
+        Compile the read-out (:func:`quadx.compile_cache.maybe_compile`).
+    """
+
+    def __init__(self, ocp: ShootingNLP, N: int, w: np.ndarray, *, compiled: bool | str = "auto") -> None:
+        n = w.size
+        ws = ca.SX.sym("w", n)
+        # The inputs stage by stage (k-major), as numpy's (N, 4) rows: omega_h + u_scale * v.
+        v = ca.vertcat(*[ws[int(i)] for i in _input_index(N, ocp.nx).ravel()])
+        U = ocp.omega_h + ocp.u_scale * v
+        fun = ca.Function("shooting_readout", [ws], [U, ws, ca.dot(ws, ws)], ["w"], ["U", "w_copy", "ww"])
+        self.function, self.compiled = maybe_compile(fun, compiled)
+        self._sets = []
+        for _ in range(2):
+            U_out, w_out, ww = np.zeros((N, NU)), np.zeros(n), np.zeros(1)
+            buf, run = self.function.buffer()
+            buf.set_arg(0, memoryview(w))
+            for i, a in enumerate((U_out, w_out, ww)):
+                buf.set_res(i, memoryview(a))
+            self._sets.append((run, U_out, w_out, ww, buf))
+        self._w = w
+        self._next = 0
+
+    def __call__(self) -> tuple[bool, np.ndarray, np.ndarray]:
+        """``(finite, U (N, 4), w copy)`` of the solver's current ``w``.
+
+        The arrays are the read-out's own; the next call overwrites them unless :meth:`keep`.
+        """
+        run, U, w_copy, ww, _ = self._sets[self._next]
+        run()
+        finite = math.isfinite(ww[0]) or bool(np.isfinite(self._w).all())
+        return finite, U, w_copy
+
+    def keep(self) -> None:
+        """Keep the arrays of the latest read-out; the next one writes the other set."""
+        self._next = 1 - self._next
 
 
 def shooting_states(ocp: ShootingNLP, N: int, w: np.ndarray) -> np.ndarray:
