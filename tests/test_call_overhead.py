@@ -168,9 +168,10 @@ def test_the_fast_path_flies_the_general_path_bit_for_bit(name):
     assert len(a.records) == len(b.records) == steps
     for ra, rb in zip(a.records, b.records, strict=True):
         assert [getattr(ra, f) for f in _RECORD_FIELDS] == [getattr(rb, f) for f in _RECORD_FIELDS]
-        assert set(ra.extra) == set(rb.extra) and {"call_s", "window_s"} <= set(ra.extra)
+        assert set(ra.extra) == set(rb.extra) and {"call_s", "window_s", "checks_s"} <= set(ra.extra)
         assert ra.extra.get("active_bounds") == rb.extra.get("active_bounds")
-        assert 0.0 < ra.extra["window_s"] and ra.solve_s + ra.extra["window_s"] <= ra.extra["call_s"]
+        assert 0.0 < ra.extra["checks_s"] < ra.extra["window_s"]
+        assert ra.solve_s + ra.extra["window_s"] <= ra.extra["call_s"]
     pa, pb = fast.prediction, general.prediction
     for field in ("t", "X", "U", "X_ref"):
         np.testing.assert_array_equal(getattr(pa, field), getattr(pb, field))

@@ -10,8 +10,9 @@ MPC the QP vector update (forming q, l, u from the state and the window, and han
 OSQP) plus the OSQP solve. ``call_median_ms`` is the whole controller call. What the call adds
 to the solve (medians over the steps): ``call_minus_solve_median_ms``, split into
 ``window_median_ms`` (the state check and the reference window with its thrust check,
-``StepRecord.extra["window_s"]``) and ``rest_median_ms`` (the rest: the solve's own
-bookkeeping, the fallback and plan, the clip and the record). The time split of the solve:
+``StepRecord.extra["window_s"]``; of it ``checks_median_ms``, the two checks) and
+``rest_median_ms`` (the rest: the solve's own bookkeeping, the fallback and plan, the clip and
+the record). The time split of the solve:
 
 - RTI (QP by HPIPM called directly): ``prepare_median_ms`` (shift, linearisation and QP
   assembly, one compiled Function), ``feedback_median_ms`` (the QP), split into
@@ -59,9 +60,11 @@ def _call_split(records) -> dict:
     call = np.array([r.extra["call_s"] for r in records])
     solve = np.array([r.solve_s for r in records])
     window = np.array([r.extra["window_s"] for r in records])
+    checks = np.array([r.extra["checks_s"] for r in records])
     return {
         "call_minus_solve_median_ms": float(np.median(call - solve) * 1e3),
         "window_median_ms": float(np.median(window) * 1e3),
+        "checks_median_ms": float(np.median(checks) * 1e3),
         "rest_median_ms": float(np.median(call - solve - window) * 1e3),
     }
 

@@ -108,7 +108,8 @@ class SolveOutcome:
     extra : dict
         Controller-specific figures for :attr:`quadx.sim.StepRecord.extra`; the step adds
         ``window_s`` (from the call's start to the reference window ready: the state check, the
-        window, its thrust check and yaw, s) and ``call_s`` (the whole call, s).
+        window, its thrust check and yaw, s), ``checks_s`` (the state check and the thrust
+        check within it, s) and ``call_s`` (the whole call, s).
     """
 
     __slots__ = ("U", "extra", "iterations", "plan", "solve_s", "status", "success")
@@ -309,8 +310,8 @@ class MPCStep:
         Length of the state the controller is called with: 12, or 16 with motor states.
     last_step : StepRecord
         Of the latest call; its ``extra`` has the controller's figures, ``window_s`` (the state
-        check and the reference window with its thrust check, s) and ``call_s`` (the whole
-        call, s).
+        check and the reference window with its thrust check, s), ``checks_s`` (the two checks
+        within it, s) and ``call_s`` (the whole call, s).
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
     """
@@ -372,6 +373,7 @@ class MPCStep:
     def reset(self) -> None:
         """Forget the plan and the checked reference times, reset the fallback, zero the counters."""
         self._checked_until = -math.inf  # the reference is known to be feasible up to this time, s
+        self._thrust_s = 0.0  # the latest window's thrust check, s
         self._plan: tuple[np.ndarray, np.ndarray, Any] | None = None  # (times, X_ref, plan)
         self._fallback.reset()
         self.n_solves = self.n_failures = self.n_fallbacks = 0
@@ -390,8 +392,10 @@ class MPCStep:
         t_call = time.perf_counter()
         t = float(t)
         x = self._checked_state(x)
+        t_state = time.perf_counter()
         if self.reference is None:
             self._hover_here(x)
+        self._thrust_s = 0.0  # set by the window if it checks (a window prepared before the call does not)
         times, X_ref = self._reference_window(t, x)
         t_window = time.perf_counter()
         out = self._solve(t, x, X_ref)
@@ -417,6 +421,7 @@ class MPCStep:
         self.last_step = StepRecord(
             out.status, out.success, int(out.iterations), out.solve_s, fallback, saturated, at_limit, extra
         )
+        extra["checks_s"] = t_state - t_call + self._thrust_s
         extra["window_s"] = t_window - t_call
         extra["call_s"] = time.perf_counter() - t_call
         return u_out
@@ -483,7 +488,9 @@ class MPCStep:
             k = len(offsets) - 1  # the times not checked before: times[k:] (a slide by dt adds one)
             while k > 0 and t + offsets[k - 1] > checked:
                 k -= 1
+            t0 = time.perf_counter()
             self._thrust_check.rows(times, A, k)
+            self._thrust_s = time.perf_counter() - t0
             self._checked_until = last
         else:
             times, X_ref, _ = window(t, acceleration=False)
