@@ -255,3 +255,15 @@ def test_the_shooting_read_out_is_numpys_bit_for_bit(compiled):
     assert not readout()[0]
     w[5] = 1e200  # w . w overflows, yet every entry is finite
     assert readout()[0]
+
+
+def test_a_record_copy_is_the_record():
+    """The closed loop keeps each step's record by :meth:`StepRecord.copy`, as dataclasses.replace would."""
+    from quadx.sim import StepRecord
+
+    rec = StepRecord("ok", True, 3, 1e-4, "lqr", True, False, {"call_s": 2e-4})
+    copy = rec.copy()
+    assert copy is not rec and copy == rec == dataclasses.replace(rec)
+    assert copy.at_limit and copy.extra is rec.extra  # the constructor's rule was applied once; extra shared
+    copy.status = "changed"
+    assert rec.status == "ok"

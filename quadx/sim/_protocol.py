@@ -50,6 +50,15 @@ class StepRecord:
         if self.saturated:
             self.at_limit = True
 
+    def copy(self) -> StepRecord:
+        """A copy of the record, its ``extra`` dict shared.
+
+        What ``dataclasses.replace(record)`` gives, without calling the constructor again.
+        """
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        return new
+
 
 @runtime_checkable
 class Controller(Protocol):

@@ -8,7 +8,6 @@ folded in) advances the state. A controller is in the loop, so the loop is a Pyt
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 import math
 import sys
@@ -422,7 +421,7 @@ def run_closed_loop(
             )
         U[k] = u
         rec = getattr(controller, "last_step", None)
-        records.append(dataclasses.replace(rec) if isinstance(rec, StepRecord) else StepRecord())
+        records.append(rec.copy() if isinstance(rec, StepRecord) else StepRecord())
         x_next = np.asarray(plant(k, X[k], u), dtype=float).ravel()
         why = int(vehicle_lost(x_next))
         if why >= 0:
