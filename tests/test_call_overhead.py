@@ -223,7 +223,7 @@ def test_the_state_check_in_floats_returns_what_check_state_returns(crazyflie):
     np.testing.assert_array_equal(mpc._checked_state(huge), check_state(huge, name="x"))
     strided = np.arange(2 * NX, dtype=float)[::2] * 0.01
     as_list = (np.arange(NX) * 0.01).tolist()
-    for y in (strided, as_list, x.astype(np.float32)):
+    for y in (strided, as_list, x.astype(np.float32), x.astype(">f8"), x.reshape(1, NX)[0]):
         fast, plain = mpc._checked_state(y), check_state(y, name="x")
         np.testing.assert_array_equal(fast, plain)
         assert fast.dtype == plain.dtype and fast.flags.c_contiguous

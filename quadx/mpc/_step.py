@@ -56,6 +56,7 @@ log = logging.getLogger(__name__)
 
 _IPSI = STATE_INDEX["psi"]
 _ITHETA = STATE_INDEX["theta"]
+_FLOAT64, _STRIDES = np.dtype(np.float64), (np.dtype(np.float64).itemsize,)
 _TWO_PI = 2.0 * math.pi
 #: A time within this much (s) after the last checked one counts as checked (float rounding of t + j dt).
 _CHECKED_SLACK_S = 1e-9
@@ -428,12 +429,13 @@ class MPCStep:
 
     def _checked_state(self, x: np.ndarray) -> np.ndarray:
         """``x`` as :func:`quadx.model.check_state` returns it; its tests in plain floats when they pass."""
-        if self._state_model is None and type(x) is np.ndarray and x.shape == (NX,) and x.dtype == np.float64:
-            if x.flags.c_contiguous:
-                values = x.tolist()
-                # A finite sum means finite entries; a sum that overflows is looked at closer below.
-                if math.isfinite(sum(values)) and abs(values[_ITHETA]) < THETA_LIMIT:
-                    return x
+        # The seed's 12 states in a contiguous 1-D float64 array (strides 8: check_state would
+        # return x itself); a model with motor states is checked by check_state.
+        if self._state_model is None and type(x) is np.ndarray and x.dtype is _FLOAT64 and x.strides == _STRIDES:
+            values = x.tolist()
+            # A finite sum means finite entries; a sum that overflows is looked at closer below.
+            if len(values) == NX and math.isfinite(sum(values)) and -THETA_LIMIT < values[_ITHETA] < THETA_LIMIT:
+                return x
         return check_state(x, name="x", model=self._state_model)
 
     # ------------------------------------------------------------------ results
