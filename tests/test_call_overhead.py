@@ -149,11 +149,17 @@ def _controllers():
 _RECORD_FIELDS = ("status", "success", "iterations", "fallback", "saturated", "at_limit")
 
 
-@pytest.mark.parametrize("name", ["rti", "linear-mpc", "linear-mpc-das", "nmpc"])
-def test_the_fast_path_flies_the_general_path_bit_for_bit(name):
-    """Task B's figure-eight (80 steps, 40 for the NMPC): commands, states, records, plan."""
+@pytest.mark.parametrize(
+    "name, model",
+    [("rti", "seed"), ("linear-mpc", "seed"), ("linear-mpc-das", "seed"), ("nmpc", "seed"), ("rti", "full"),
+     ("linear-mpc", "full"), ("linear-mpc-das", "full")],
+)  # fmt: skip
+def test_the_fast_path_flies_the_general_path_bit_for_bit(name, model):
+    """Task B's figure-eight (80 steps; 40 for the NMPC and the 16-state model): commands, states, records, plan."""
     params, x0 = TASK_B.params(), TASK_B.x0()
-    steps = 40 if name == "nmpc" else 80
+    if model == "full":  # motor states: the MPCs predict with 16 states and check them with check_state
+        params = params.full()
+    steps = 40 if name == "nmpc" or model == "full" else 80
     runs = {}
     for path, reference in (("fast", TASK_B.reference()), ("general", _General(TASK_B.reference()))):
         mpc = _controllers()[name](params, reference)
