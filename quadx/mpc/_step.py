@@ -4,18 +4,20 @@
 :class:`quadx.mpc.RTI` and :class:`quadx.mpc.LinearMPC`:
 
 1. check the state; without a reference, hover where the vehicle is (and bind the fallback);
-2. the reference window: the horizon's reference sampled once, at ``t + j dt`` (j = 0..N), in
-   one vectorised evaluation; its yaw moved by whole turns to within half a turn of the
-   vehicle's (so a heading of +179 deg seen from -179 deg is 2 deg away, not 358); the times
-   the window reaches for the first time checked for thrust
-   (:func:`quadx.reference.check_thrust`; each time once, as the horizon slides);
+2. the reference window: the horizon's reference sampled once, at ``t + j dt`` (j = 0..N), by
+   :func:`quadx.reference.reference_window` (a trajectory: one compiled evaluation into arrays
+   the controller holds; any other reference: its ``evaluate``); its yaw moved by whole turns
+   to within half a turn of the vehicle's (so a heading of +179 deg seen from -179 deg is 2 deg
+   away, not 358); the times the window reaches for the first time checked for thrust
+   (:class:`quadx.reference.ThrustCheck`; each time once, as the horizon slides);
 3. the controller's solve (:meth:`MPCStep._solve`, returning a :class:`SolveOutcome`);
 4. the fallback chain after a failed solve (:class:`quadx.mpc._fallback.PlanFallback`: the
    previous plan shifted, then the fallback controller, then hover), counted;
 5. the command clipped to [omega_min, omega_max] and the :class:`quadx.sim.StepRecord`.
 
-The plan of the last successful solve is kept as the solve returned it and unpacked into an
-:class:`MPCPrediction` only when :attr:`MPCStep.prediction` is read.
+The plan of the last successful solve is kept as the solve returned it (with the window's
+arrays, held) and unpacked into an :class:`MPCPrediction` (copies) only when
+:attr:`MPCStep.prediction` is read.
 """
 
 from __future__ import annotations
