@@ -69,18 +69,9 @@ def condense(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, Q_e: np
 
     Parameters
     ----------
-    A : numpy.ndarray, shape (nx, nx)
-        Discrete state matrix.
-    B : numpy.ndarray, shape (nx, nu)
-        Discrete input matrix (of the scaled inputs).
-    Q : numpy.ndarray, shape (nx, nx)
-        Stage state weight (stages 1 .. N-1).
-    R : numpy.ndarray, shape (nu, nu)
-        Stage input weight, positive definite.
-    Q_e : numpy.ndarray, shape (nx, nx)
-        Terminal state weight.
-    N : int
-        Horizon, samples.
+    A, B, Q, R, Q_e, N
+        The model (scaled inputs), weights and horizon (samples), as for
+        :func:`quadx.qp.riccati_gains`.
     """
     nx, nu = B.shape
     powers = [np.eye(nx)]
