@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from string import Template
+from typing import ClassVar
 
 import numpy as np
 
@@ -52,6 +53,8 @@ class QPSource:
     source: str
     precision: Precision
     max_changes: int
+    #: The files' name without suffix: ``write`` makes ``<stem>.h`` and ``<stem>.c``.
+    stem: ClassVar[str] = "quadx_qp"
 
     @property
     def digest(self) -> str:
@@ -59,9 +62,10 @@ class QPSource:
         return hashlib.sha256((self.header + "\0" + self.source).encode()).hexdigest()
 
     def write(self, directory: str | Path) -> tuple[Path, Path]:
-        """Write ``quadx_qp.h`` and ``quadx_qp.c`` into ``directory``.
+        """Write the header and source into ``directory``.
 
-        The directory is created; returns their paths.
+        As ``<stem>.h`` and ``<stem>.c`` (``quadx_qp.h``, ``quadx_qp.c``); the directory is
+        created; returns their paths.
 
         Parameters
         ----------
@@ -70,7 +74,7 @@ class QPSource:
         """
         out = Path(directory)
         out.mkdir(parents=True, exist_ok=True)
-        h, c = out / "quadx_qp.h", out / "quadx_qp.c"
+        h, c = out / f"{self.stem}.h", out / f"{self.stem}.c"
         h.write_text(self.header)
         c.write_text(self.source)
         return h, c

@@ -17,8 +17,7 @@ passes. No heap, no stdio; one real type, float or double.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -154,36 +153,16 @@ class LQProblem:
 class LQSource(QPSource):
     """The generated LQ solver's header and source text.
 
-    ``quadx_lq.h`` and ``quadx_lq.c``.
+    ``quadx_lq.h`` and ``quadx_lq.c``; its fields are those of :class:`QPSource`, with
+    ``max_changes`` the default cap on Riccati passes (``QUADX_LQ_MAXIT``).
 
     Attributes
     ----------
-    header : str
-        ``quadx_lq.h``.
-    source : str
-        ``quadx_lq.c``.
-    precision : {"single", "double"}
-        The real type.
-    max_changes : int
-        The default cap on Riccati passes (``QUADX_LQ_MAXIT``).
+    header, source, precision, max_changes
+        As of :class:`QPSource`.
     """
 
-    def write(self, directory: str | Path) -> tuple[Path, Path]:
-        """Write ``quadx_lq.h`` and ``quadx_lq.c`` into ``directory``.
-
-        The directory is created; returns their paths.
-
-        Parameters
-        ----------
-        directory : str or pathlib.Path
-            Output folder.
-        """
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        h, c = out / "quadx_lq.h", out / "quadx_lq.c"
-        h.write_text(self.header)
-        c.write_text(self.source)
-        return h, c
+    stem: ClassVar[str] = "quadx_lq"
 
 
 def _terms(pairs: list[str]) -> str:
