@@ -44,26 +44,40 @@ def _figures() -> dict:
     return report["parts"]
 
 
+def step_row(p: dict, bar: int, sizes: tuple[str, ...]) -> dict:
+    """The bench figures of one image's verified run.
+
+    Instructions per step (median, max) against ``bar``, the lower bound on the time, the
+    memory figures named in ``sizes`` (bytes), and the closed loop's RMSE.
+
+    Parameters
+    ----------
+    p : dict
+        The image's figures, as verified (``instructions_per_step``, memory, RMSE in m).
+    bar : int
+        The bar of the step, instructions.
+    sizes : tuple of str
+        Keys of ``p`` copied after the time (flash, RAM ... in bytes), in order.
+    """
+    ips = p["instructions_per_step"]
+    out = {
+        "instructions_median": ips["median"],
+        "instructions_max": ips["max"],
+        "bar_instructions": bar,
+        "us_at_168mhz_lower_bound": p["us_per_step_at_168mhz_lower_bound"],
+    }
+    out.update((key, p[key]) for key in sizes)
+    out.update(timed=p["timed"], precision="single", closed_loop_rmse_m=p["closed_loop_rmse_m"])
+    return out
+
+
 def _bench(part: str) -> dict:
     figures = _figures()
     if "skipped" in figures:
         return {"skipped": figures["skipped"]}
     p = figures[part]
-    ips = p["instructions_per_step"]
-    out = {
-        "instructions_median": ips["median"],
-        "instructions_max": ips["max"],
-        "bar_instructions": BARS[part],
-        "us_at_168mhz_lower_bound": p["us_per_step_at_168mhz_lower_bound"],
-        "flash_bytes": p["flash_bytes"],
-        "ram_bytes": p["ram_bytes"],
-        "stack_bytes": p["stack_bytes"],
-        "export_flash_bytes": p["export_flash_bytes"],
-        "timed": p["timed"],
-        "precision": "single",
-        "closed_loop_rmse_m": p["closed_loop_rmse_m"],
-        "baselines": {"host_double_rmse_m": p["host_rmse_m"]},
-    }
+    out = step_row(p, BARS[part], ("flash_bytes", "ram_bytes", "stack_bytes", "export_flash_bytes"))
+    out["baselines"] = {"host_double_rmse_m": p["host_rmse_m"]}
     if "qp_capped_steps" in p:
         out["qp_capped_steps"] = p["qp_capped_steps"]
         out["qp_cap_passes"] = p["qp_cap_passes"]

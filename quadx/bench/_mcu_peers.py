@@ -21,7 +21,7 @@ import tempfile
 from functools import lru_cache
 from pathlib import Path
 
-from quadx.bench._mcu import BARS
+from quadx.bench._mcu import BARS, step_row
 from quadx.bench._mcu import _figures as _project_figures
 from quadx.bench._registry import register
 from quadx.codegen import build_peers, generate, missing_peer_tools, verify_peers, write_peers
@@ -48,20 +48,9 @@ def _bench(image: str) -> dict:
         return {"skipped": figures["skipped"]}
     p = figures[image]
     ips = p["instructions_per_step"]
-    out = {
-        "instructions_median": ips["median"],
-        "instructions_max": ips["max"],
-        "bar_instructions": BARS["linear_mpc"],
-        "us_at_168mhz_lower_bound": p["us_per_step_at_168mhz_lower_bound"],
-        "flash_bytes": p["flash_bytes"],
-        "ram_bytes": p["ram_bytes"],
-        "stack_bytes": p["stack_bytes"],
-        "heap_bytes": p["heap_bytes"],
-        "solver_flash_bytes": p["solver_flash_bytes"],
-        "solver_ram_bytes": p["solver_ram_bytes"],
-        "timed": p["timed"],
-        "precision": "single",
-        "closed_loop_rmse_m": p["closed_loop_rmse_m"],
+    sizes = ("flash_bytes", "ram_bytes", "stack_bytes", "heap_bytes", "solver_flash_bytes", "solver_ram_bytes")
+    out = step_row(p, BARS["linear_mpc"], sizes)
+    out |= {
         "max_first_move_diff_vs_exact_rad_s": p["max_first_move_diff_vs_exact_rad_s"],
         "max_bound_violation_rad_s": p["max_bound_violation_rad_s"],
         "steps_with_active_bound": p["steps_with_active_bound"],
