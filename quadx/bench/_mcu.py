@@ -21,7 +21,7 @@ changes nothing (a run takes seconds). Without the toolchain or QEMU the figures
 from __future__ import annotations
 
 import tempfile
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 
 from quadx.bench._registry import register
@@ -71,7 +71,8 @@ def step_row(p: dict, bar: int, sizes: tuple[str, ...]) -> dict:
     return out
 
 
-def _bench(part: str) -> dict:
+def _bench(part: str, quick: bool = False) -> dict:
+    """The figures of one part of the image (``quick`` changes nothing)."""
     figures = _figures()
     if "skipped" in figures:
         return {"skipped": figures["skipped"]}
@@ -85,37 +86,15 @@ def _bench(part: str) -> dict:
     return out
 
 
-@register("mcu/lqr-step")
-def bench_lqr_step(quick: bool = False) -> dict:
-    """Instructions per LQR step on the emulated STM32F405.
-
-    Median and max over task B's closed loop; the image's flash and RAM.
-    """
-    return _bench("lqr")
-
-
-@register("mcu/rk4-step")
-def bench_rk4_step(quick: bool = False) -> dict:
-    """Instructions per RK4 step on the emulated STM32F405.
-
-    Median and max over task B's closed loop; the image's flash and RAM.
-    """
-    return _bench("rk4")
+#: Benchmark name -> the part of the image it times (instructions per step on the emulated
+#: STM32F405, median and max over task B's closed loop; the image's flash and RAM).
+MCU_BENCHMARKS = {
+    "mcu/lqr-step": "lqr",
+    "mcu/rk4-step": "rk4",
+    "mcu/linear-mpc-step": "linear_mpc",
+    "mcu/rti-step": "rti",
+}
 
 
-@register("mcu/linear-mpc-step")
-def bench_linear_mpc_step(quick: bool = False) -> dict:
-    """Instructions per linear-MPC step on the emulated STM32F405.
-
-    Median and max over task B's closed loop; the image's flash and RAM.
-    """
-    return _bench("linear_mpc")
-
-
-@register("mcu/rti-step")
-def bench_rti_step(quick: bool = False) -> dict:
-    """Instructions per RTI NMPC step on the emulated STM32F405.
-
-    Median and max over task B's closed loop; the image's flash and RAM.
-    """
-    return _bench("rti")
+for _name, _part in MCU_BENCHMARKS.items():
+    register(_name)(partial(_bench, _part))
