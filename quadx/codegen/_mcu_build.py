@@ -256,6 +256,44 @@ def measure_image(folder: Path, name: str, timed: str, objects: set[str], graph:
     )
 
 
+def run_make(folder: Path, targets: list[str], *, makefile: str | None = None, jobs: int, timeout_s: float) -> McuBuild:
+    """Run ``make`` on ``targets`` in ``folder``, timed.
+
+    The build's log and time, its images still to measure.
+
+    Parameters
+    ----------
+    folder : pathlib.Path
+        The folder of the makefile.
+    targets : list of str
+        The make targets.
+    makefile : str, optional
+        The makefile's name in ``folder`` (``-f``); default make's own choice.
+    jobs : int
+        ``make -j``.
+    timeout_s : float
+        Longest build, s.
+
+    Raises
+    ------
+    CompileError
+        The build failed (the message holds make's output).
+    """
+    command = ["make", "-C", str(folder), *(["-f", makefile] if makefile else [])]
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [*command, f"-j{max(1, jobs)}", *targets],
+        capture_output=True,
+        text=True,
+        check=False,
+        timeout=timeout_s,
+    )
+    res = McuBuild(log=proc.stdout + proc.stderr, compile_s=time.perf_counter() - t0)
+    if proc.returncode != 0:
+        raise CompileError(f"{' '.join(command)} failed:\n{res.log[-4000:]}")
+    return res
+
+
 def build_mcu(exp: Export, *, jobs: int = 2, timeout_s: float = 600.0) -> McuBuild:
     """Build the images of ``exp`` with its ``mcu/Makefile``.
 
@@ -291,17 +329,7 @@ def build_mcu(exp: Export, *, jobs: int = 2, timeout_s: float = 600.0) -> McuBui
             shutil.rmtree(stale)
         elif stale.exists():
             stale.unlink()
-    t0 = time.perf_counter()
-    proc = subprocess.run(
-        ["make", "-C", str(folder), f"-j{max(1, jobs)}", "all"],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=timeout_s,
-    )
-    res = McuBuild(log=proc.stdout + proc.stderr, compile_s=time.perf_counter() - t0)
-    if proc.returncode != 0:
-        raise CompileError(f"make -C {folder} failed:\n{res.log[-4000:]}")
+    res = run_make(folder, ["all"], jobs=jobs, timeout_s=timeout_s)
     objects = {"quadx.o"} | {f"{src.stem}.o" for src in [*exp.sources.values(), *exp.qp_files] if src.suffix == ".c"}
     for name in names:
         res.images[name] = measure_image(folder, name, MCU_IMAGES[name], objects)

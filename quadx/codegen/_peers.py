@@ -39,7 +39,6 @@ import importlib.resources
 import re
 import shutil
 import subprocess
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -54,7 +53,7 @@ from quadx.codegen._linear_mpc_c import (
     osqp_step_values,
     write_osqp,
 )
-from quadx.codegen._mcu_build import McuBuild, measure_image, missing_tools
+from quadx.codegen._mcu_build import McuBuild, measure_image, missing_tools, run_make
 from quadx.codegen._real import real_literal
 from quadx.codegen._templates import fill_template, read_template
 from quadx.errors import CompileError, ParameterError
@@ -265,10 +264,8 @@ def build_peers(
         The ``stm32f405`` export.
     names : tuple of str, optional
         Images among :data:`PEER_IMAGES` (default all).
-    jobs : int
-        ``make -j``.
-    timeout_s : float
-        Longest build, s.
+    jobs, timeout_s
+        ``make -j`` and the longest build (s), as for :func:`quadx.codegen.build_mcu`.
 
     Returns
     -------
@@ -297,17 +294,8 @@ def build_peers(
     shutil.rmtree(folder / "build", ignore_errors=True)  # the export's own images stay (their objects go)
     for name in PEER_IMAGES:
         (folder / f"quadx_{name}.elf").unlink(missing_ok=True)
-    t0 = time.perf_counter()
-    proc = subprocess.run(
-        ["make", "-C", str(folder), "-f", "peers.mk", f"-j{max(1, jobs)}", *(f"quadx_{n}.elf" for n in names)],
-        capture_output=True,
-        text=True,
-        check=False,
-        timeout=timeout_s,
-    )
-    res = McuBuild(log=proc.stdout + proc.stderr, compile_s=time.perf_counter() - t0)
-    if proc.returncode != 0:
-        raise CompileError(f"make -C {folder} -f peers.mk failed:\n{res.log[-4000:]}")
+    targets = [f"quadx_{n}.elf" for n in names]
+    res = run_make(folder, targets, makefile="peers.mk", jobs=jobs, timeout_s=timeout_s)
     for name in names:
         graph = folder / "build" / (name if name in PEERS else "")  # a peer's step calls only its own code
         own = _own_objects(exp, name, folder)
