@@ -20,7 +20,7 @@ import numpy as np
 from quadx.codegen._export import Export
 from quadx.codegen._mcu_build import FLASH_BYTES, RAM_BYTES, McuBuild
 from quadx.codegen._peers import SATURATED_X0, tinympc_problem
-from quadx.codegen._qemu import CALIBRATION_TICKS, CLOCK_HZ, McuRun, _rmse, run_image
+from quadx.codegen._qemu import CALIBRATION_TICKS, McuRun, _rmse, run_image
 from quadx.codegen._verify import _python_loop
 from quadx.mpc import sample_reference
 from quadx.names import NU, NX
@@ -108,16 +108,10 @@ def verify_peers(exp: Export, built: McuBuild, problem: MPCProblem, *, timeout_s
         heap = heap_bytes(run)
         stack = max(image.stack_static_bytes, run.stack_peak_bytes)
         ram = image.static_ram_bytes + stack + heap
-        median = int(np.median(run.instructions)) if steps else 0
         figures: dict[str, Any] = {
             "elf": str(image.elf),
             "timed": image.timed,
-            "instructions_per_step": {
-                "median": median,
-                "max": int(run.instructions.max()) if steps else 0,
-                "min": int(run.instructions.min()) if steps else 0,
-            },
-            "us_per_step_at_168mhz_lower_bound": median / CLOCK_HZ * 1e6,
+            **run.step_figures(),
             "flash_bytes": image.flash_bytes,
             "ram_bytes": ram,
             "static_ram_bytes": image.static_ram_bytes,

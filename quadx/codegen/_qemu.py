@@ -100,6 +100,23 @@ class McuRun:
     qp: dict[str, int] = field(default_factory=dict)
     output: str = field(repr=False, default="")
 
+    def step_figures(self) -> dict[str, Any]:
+        """The instructions per timed step and the time they bound.
+
+        ``instructions_per_step`` (``median``, ``max``, ``min``; zeros without steps) and
+        ``us_per_step_at_168mhz_lower_bound`` (one instruction per cycle at :data:`CLOCK_HZ`), us.
+        """
+        steps = len(self.instructions)
+        median = int(np.median(self.instructions)) if steps else 0
+        return {
+            "instructions_per_step": {
+                "median": median,
+                "max": int(self.instructions.max()) if steps else 0,
+                "min": int(self.instructions.min()) if steps else 0,
+            },
+            "us_per_step_at_168mhz_lower_bound": median / CLOCK_HZ * 1e6,
+        }
+
 
 def run_image(elf: Path, *, timeout_s: float = 300.0) -> McuRun:
     """Run ``elf`` under :data:`QEMU_COMMAND`; parse its output.
@@ -196,7 +213,6 @@ def verify_mcu(exp: Export, built: McuBuild, *, timeout_s: float = 300.0) -> dic
         host_rmse = float(host.metrics["rmse_m"])
         stack = max(image.stack_static_bytes, run.stack_peak_bytes)
         ram = image.static_ram_bytes + stack
-        median = int(np.median(run.instructions)) if steps else 0
         checks = {
             "exit_0": run.returncode == 0,
             "all_rows": n == steps + 1 and steps > 0,
@@ -218,12 +234,7 @@ def verify_mcu(exp: Export, built: McuBuild, *, timeout_s: float = 300.0) -> dic
             "stack_unknown_callees": image.unknown_callees,
             "export_flash_bytes": image.export_flash_bytes,
             "export_ram_bytes": image.export_ram_bytes,
-            "instructions_per_step": {
-                "median": median,
-                "max": int(run.instructions.max()) if steps else 0,
-                "min": int(run.instructions.min()) if steps else 0,
-            },
-            "us_per_step_at_168mhz_lower_bound": median / CLOCK_HZ * 1e6,
+            **run.step_figures(),
             "steps": steps,
             "exit_status": run.returncode,
             "calibration_ticks": run.calibration_ticks,
