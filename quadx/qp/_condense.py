@@ -50,14 +50,11 @@ class CondensedQP:
     def gradient(self, x0: np.ndarray, X_ref: np.ndarray) -> np.ndarray:
         """The linear term g of the condensed QP, shape (N nu,).
 
-        For the state ``x0`` and the reference window ``X_ref`` (N + 1, nx).
-
         Parameters
         ----------
-        x0 : numpy.ndarray, shape (nx,)
-            Measured state.
-        X_ref : numpy.ndarray, shape (N + 1, nx)
-            State reference x_ref,0 .. x_ref,N.
+        x0, X_ref
+            The measured state and the reference window, as for
+            :meth:`quadx.qp.RiccatiGains.unconstrained`.
         """
         return self.G.T @ (self.Qbar @ (self.Phi @ x0 - np.ravel(X_ref[1:])))
 
