@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
 
 import matplotlib
@@ -89,3 +90,43 @@ def central_differences() -> Callable:
 def _isolated_cache(tmp_path_factory, monkeypatch):
     """Every test session compiles into its own cache folder, never the user's."""
     monkeypatch.setenv("QUADX_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "quadx-cache"))
+
+
+class ToolGate:
+    """Skip (locally) or fail (in CI) the tests whose tools a machine lacks.
+
+    Parameters
+    ----------
+    install : str
+        How to get the tools, for the message.
+    what : str
+        The tests that need them, for the message.
+    """
+
+    def __init__(self, install: str, what: str) -> None:
+        self.install, self.what = install, what
+
+    def __call__(self, missing: list[str], in_ci: bool | None = None) -> None:
+        """Skip or fail when a tool is ``missing``; in CI (``CI=true``) fail by default."""
+        if not missing:
+            return
+        msg = f"needs {', '.join(missing)} ({self.install})"
+        if in_ci is None:
+            in_ci = os.environ.get("CI") == "true"
+        if in_ci:
+            pytest.fail(f"CI must run {self.what}, but the machine lacks tools: {msg}")
+        pytest.skip(msg)
+
+    def check(self, tool: str, hint: str) -> None:
+        """Assert that a missing ``tool`` skips (naming ``hint``) locally and fails in CI."""
+        with pytest.raises(pytest.skip.Exception, match=hint):
+            self([tool], in_ci=False)
+        with pytest.raises(pytest.fail.Exception, match="CI must run"):
+            self([tool], in_ci=True)
+        self([], in_ci=True)  # nothing missing: runs
+
+
+@pytest.fixture(scope="session")
+def tool_gate() -> type[ToolGate]:
+    """``tool_gate(install, what)``: a :class:`ToolGate` for the emulated chip's tests."""
+    return ToolGate

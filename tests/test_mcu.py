@@ -59,19 +59,15 @@ HOST_RMSE = {
 }
 
 
-def require_toolchain(missing: list[str], in_ci: bool) -> None:
-    """Skip (locally) or fail (in CI) when a tool of the bare-metal build is ``missing``."""
-    if not missing:
-        return
-    msg = f"needs {', '.join(missing)} (Debian: apt-get install {DEBIAN_PACKAGES})"
-    if in_ci:
-        pytest.fail(f"CI must run the MCU tests, but the machine lacks tools: {msg}")
-    pytest.skip(msg)
+@pytest.fixture(scope="module")
+def require_toolchain(tool_gate):
+    """Skip (locally) or fail (in CI) when a tool of the bare-metal build is missing."""
+    return tool_gate(f"Debian: apt-get install {DEBIAN_PACKAGES}", "the MCU tests")
 
 
 @pytest.fixture(scope="module")
-def mcu(tmp_path_factory):
-    require_toolchain(MISSING, os.environ.get("CI") == "true")
+def mcu(tmp_path_factory, require_toolchain):
+    require_toolchain(MISSING)
     out = tmp_path_factory.mktemp("mcu-export")
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
@@ -79,12 +75,8 @@ def mcu(tmp_path_factory):
     return out, code, json.loads(buf.getvalue())
 
 
-def test_missing_toolchain_skips_locally_and_fails_in_ci():
-    with pytest.raises(pytest.skip.Exception, match="gcc-arm-none-eabi"):
-        require_toolchain(["qemu-system-arm"], in_ci=False)
-    with pytest.raises(pytest.fail.Exception, match="CI must run"):
-        require_toolchain(["qemu-system-arm"], in_ci=True)
-    require_toolchain([], in_ci=True)  # nothing missing: runs
+def test_missing_toolchain_skips_locally_and_fails_in_ci(require_toolchain):
+    require_toolchain.check("qemu-system-arm", "gcc-arm-none-eabi")
 
 
 def test_contract_json(mcu):
@@ -131,9 +123,9 @@ def test_float32_closed_loop_matches_host_double(mcu):
         )  # measured 1.1e-6 m (LQR), 9.2e-7 m (linear MPC), 5.3e-5 m (RTI)
 
 
-def test_double_precision_on_the_chip_is_the_host_loop(tmp_path):
+def test_double_precision_on_the_chip_is_the_host_loop(tmp_path, require_toolchain):
     """In double (soft-float) the chip flies the host's loop to rounding: the harness adds no difference."""
-    require_toolchain(MISSING, os.environ.get("CI") == "true")
+    require_toolchain(MISSING)
     exp = generate(tmp_path, target="stm32f405", precision="double", what=["model", "lqr", "linear-mpc", "example"])
     assert "typedef double quadx_real;" in (tmp_path / "quadx.h").read_text()
     parts = verify_mcu(exp, build_mcu(exp))["parts"]

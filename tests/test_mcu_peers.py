@@ -12,7 +12,6 @@ where a missing one fails them.
 
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 
@@ -58,22 +57,18 @@ QUADX_LINEAR_MPC = (17_458, 17_464)
 BAR = 336_000
 
 
-def require_peer_tools(missing: list[str], in_ci: bool) -> None:
-    """Skip (locally) or fail (in CI) when a tool of the peers' build is ``missing``."""
-    if not missing:
-        return
-    msg = (
-        f"needs {', '.join(missing)} (Debian: apt-get install {DEBIAN_PACKAGES}; pip install tinympc==0.0.8 --no-deps)"
+@pytest.fixture(scope="module")
+def require_peer_tools(tool_gate):
+    """Skip (locally) or fail (in CI) when a tool of the peers' build is missing."""
+    return tool_gate(
+        f"Debian: apt-get install {DEBIAN_PACKAGES}; pip install tinympc==0.0.8 --no-deps", "the MCU peer tests"
     )
-    if in_ci:
-        pytest.fail(f"CI must run the MCU peer tests, but the machine lacks: {msg}")
-    pytest.skip(msg)
 
 
 @pytest.fixture(scope="module")
-def peers(tmp_path_factory):
+def peers(tmp_path_factory, require_peer_tools):
     """The export, its own linear-MPC image's run, the peers' build and their figures."""
-    require_peer_tools(MISSING, os.environ.get("CI") == "true")
+    require_peer_tools(MISSING)
     out = tmp_path_factory.mktemp("mcu-peers")
     exp = generate(out, TASK_B.params(), dt=TASK_B.dt, label="crazyflie", target="stm32f405")
     own = run_image(build_mcu(exp).images["linear_mpc"].elf)
@@ -83,12 +78,8 @@ def peers(tmp_path_factory):
     return exp, own, built, verify_peers(exp, built, problem)
 
 
-def test_missing_tools_skip_locally_and_fail_in_ci():
-    with pytest.raises(pytest.skip.Exception, match="libstdc"):
-        require_peer_tools(["arm-none-eabi-g++"], in_ci=False)
-    with pytest.raises(pytest.fail.Exception, match="CI must run"):
-        require_peer_tools(["arm-none-eabi-g++"], in_ci=True)
-    require_peer_tools([], in_ci=True)  # nothing missing: runs
+def test_missing_tools_skip_locally_and_fail_in_ci(require_peer_tools):
+    require_peer_tools.check("arm-none-eabi-g++", "libstdc")
 
 
 def test_peer_images_fly_the_closed_loop_and_exit_0(peers):

@@ -46,16 +46,6 @@ BAR_RTI = 1_680_000
 HOST_RTI_RMSE = 0.07127558340091655
 
 
-def require_toolchain() -> None:
-    """Skip (locally) or fail (in CI) without the bare-metal tools."""
-    if not MISSING:
-        return
-    msg = f"needs {', '.join(MISSING)} (Debian: apt-get install {DEBIAN_PACKAGES})"
-    if os.environ.get("CI") == "true":
-        pytest.fail(f"CI must run the MCU tests, but the machine lacks tools: {msg}")
-    pytest.skip(msg)
-
-
 # ---------------------------------------------------------------- the exact QP, in numpy
 def condensed(prob: LQProblem, AB, b, x0, X_ref):
     """(H, g) of the QP in the inputs alone (states eliminated), double."""
@@ -386,8 +376,8 @@ def test_host_build_of_the_chip_rti_runs_clean_under_sanitizers(tmp_path):
 
 # ---------------------------------------------------------------- the chip, in QEMU
 @pytest.fixture(scope="module")
-def chip(tmp_path_factory):
-    require_toolchain()
+def chip(tmp_path_factory, tool_gate):
+    tool_gate(f"Debian: apt-get install {DEBIAN_PACKAGES}", "the MCU tests")(MISSING)
     out = tmp_path_factory.mktemp("rti-mcu")
     exp = generate(out, TASK_B.params(), dt=TASK_B.dt, target="stm32f405", what=["model", "lqr", "rti", "example"])
     built = build_mcu(exp)
