@@ -21,27 +21,44 @@ changes nothing (a run takes seconds). Without the toolchain or QEMU the figures
 from __future__ import annotations
 
 import tempfile
+from collections.abc import Callable
 from functools import lru_cache, partial
 from pathlib import Path
 
 from quadx.bench._registry import register
-from quadx.codegen import build_mcu, generate, missing_tools, verify_mcu
+from quadx.codegen import Export, build_mcu, generate, missing_tools, verify_mcu
 from quadx.tasks import TASK_B
 
 #: The issue's bars, instructions per step (median).
 BARS = {"lqr": 2_000, "rk4": 10_000, "linear_mpc": 336_000, "rti": 1_680_000}
 
 
+def export_figures(missing: list[str], prefix: str, measure: Callable[[Export], dict]) -> dict:
+    """The figures ``measure`` takes of a fresh ``stm32f405`` export.
+
+    Task B's export for the Crazyflie in a temporary folder; ``{"skipped": reason}`` when a
+    tool is ``missing``.
+
+    Parameters
+    ----------
+    missing : list of str
+        The tools the build lacks.
+    prefix : str
+        The temporary folder's name prefix.
+    measure : callable
+        ``measure(exp) -> dict``: builds and runs the images of the export.
+    """
+    if missing:
+        return {"skipped": f"needs {', '.join(missing)}"}
+    with tempfile.TemporaryDirectory(prefix=prefix) as tmp:
+        exp = generate(Path(tmp), TASK_B.params(), dt=TASK_B.dt, label="crazyflie", target="stm32f405")
+        return measure(exp)
+
+
 @lru_cache(maxsize=1)
 def _figures() -> dict:
     """Part -> the verified figures of its image, or ``{"skipped": reason}``."""
-    missing = missing_tools()
-    if missing:
-        return {"skipped": f"needs {', '.join(missing)}"}
-    with tempfile.TemporaryDirectory(prefix="quadx-bench-mcu-") as tmp:
-        exp = generate(Path(tmp), TASK_B.params(), dt=TASK_B.dt, label="crazyflie", target="stm32f405")
-        report = verify_mcu(exp, build_mcu(exp))
-    return report["parts"]
+    return export_figures(missing_tools(), "quadx-bench-mcu-", lambda exp: verify_mcu(exp, build_mcu(exp))["parts"])
 
 
 def step_row(p: dict, bar: int, sizes: tuple[str, ...]) -> dict:

@@ -17,29 +17,26 @@ included), QEMU or ``tinympc``, the figures are replaced by ``skipped`` and the 
 
 from __future__ import annotations
 
-import tempfile
 from functools import lru_cache
-from pathlib import Path
 
-from quadx.bench._mcu import BARS, step_row
+from quadx.bench._mcu import BARS, export_figures, step_row
 from quadx.bench._mcu import _figures as _project_figures
 from quadx.bench._registry import register
-from quadx.codegen import build_peers, generate, missing_peer_tools, verify_peers, write_peers
+from quadx.codegen import Export, build_peers, missing_peer_tools, verify_peers, write_peers
 from quadx.mpc import linear_mpc_problem
-from quadx.tasks import TASK_B
+
+
+def _fly_peers(exp: Export) -> dict:
+    """Image -> the figures of its run, for the export ``exp``."""
+    problem = linear_mpc_problem(exp.params, exp.linear_mpc.settings, exp.linear_mpc.qp)
+    write_peers(exp, problem)
+    return verify_peers(exp, build_peers(exp), problem)
 
 
 @lru_cache(maxsize=1)
 def _figures() -> dict:
     """Image -> the figures of its run, or ``{"skipped": reason}``."""
-    missing = missing_peer_tools()
-    if missing:
-        return {"skipped": f"needs {', '.join(missing)}"}
-    with tempfile.TemporaryDirectory(prefix="quadx-bench-mcu-peers-") as tmp:
-        exp = generate(Path(tmp), TASK_B.params(), dt=TASK_B.dt, label="crazyflie", target="stm32f405")
-        problem = linear_mpc_problem(exp.params, exp.linear_mpc.settings, exp.linear_mpc.qp)
-        write_peers(exp, problem)
-        return verify_peers(exp, build_peers(exp), problem)
+    return export_figures(missing_peer_tools(), "quadx-bench-mcu-peers-", _fly_peers)
 
 
 def _bench(image: str) -> dict:
