@@ -9,6 +9,7 @@ file is rebuilt, so a stale or truncated library is never loaded.
 
 from __future__ import annotations
 
+import ctypes
 import hashlib
 import os
 import platform
@@ -16,11 +17,13 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+import numpy as np
+
 from quadx.compile_cache import cache_dir, find_compiler
 from quadx.errors import CompileError
 from quadx.qp._generate import QPSource
 
-__all__ = ["HOST_FLAGS", "STRICT_FLAGS", "build_library"]
+__all__ = ["HOST_FLAGS", "STRICT_FLAGS", "build_library", "load_with_workspace"]
 
 #: The warnings the generated C is clean of, in either precision.
 STRICT_FLAGS: tuple[str, ...] = ("-std=c99", "-pedantic", "-Wall", "-Wextra", "-Wdouble-promotion", "-Werror")
@@ -88,3 +91,27 @@ def build_library(source: QPSource, *, flags: tuple[str, ...] = HOST_FLAGS, dire
         os.replace(out, lib)
         os.replace(side, lib.with_suffix(".so.sha256"))
     return lib
+
+
+def load_with_workspace(library: Path, stem: str) -> tuple[ctypes.CDLL, np.ndarray, int]:
+    """Load a built solver and allocate its workspace, 64-byte aligned.
+
+    Parameters
+    ----------
+    library : pathlib.Path
+        The shared library (:func:`build_library`).
+    stem : str
+        The C prefix: the library exports ``<stem>_work_bytes()`` (e.g. ``"quadx_qp"``).
+
+    Returns
+    -------
+    tuple
+        ``(lib, buffer, address)``: the loaded library, the zeroed byte buffer that owns the
+        workspace (zero it again to reset the solver) and the aligned address inside it.
+    """
+    lib = ctypes.CDLL(str(library))
+    work_bytes = getattr(lib, f"{stem}_work_bytes")
+    work_bytes.restype = ctypes.c_ulong
+    buffer = np.zeros(int(work_bytes()) + 64, np.uint8)
+    address = buffer.ctypes.data
+    return lib, buffer, address + (-address) % 64  # aligned for any member

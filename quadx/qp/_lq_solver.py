@@ -13,7 +13,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from quadx.qp._build import HOST_FLAGS, build_library
+from quadx.qp._build import HOST_FLAGS, build_library, load_with_workspace
 from quadx.qp._cformat import Precision
 from quadx.qp._lq import LQProblem, LQSource, generate_lq_c
 
@@ -109,11 +109,10 @@ class RiccatiActiveSetSolver:
         self.problem = problem
         self.source: LQSource = generate_lq_c(problem, precision=precision, max_passes=max_passes)
         self.library: Path = build_library(self.source, flags=HOST_FLAGS, directory=directory)
-        lib = ctypes.CDLL(str(self.library))
+        lib, self._work, work_ptr = load_with_workspace(self.library, "quadx_lq")
         self._fn = lib.quadx_lq_solve
         self._fn.restype = ctypes.c_int
         self._fn.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int] + [ctypes.c_void_p] * 3
-        lib.quadx_lq_work_bytes.restype = ctypes.c_ulong
         self._lib = lib
         real = np.float32 if precision == "single" else np.float64
         p = problem
@@ -124,9 +123,6 @@ class RiccatiActiveSetSolver:
         self._guess = np.zeros((p.N, p.nu), real)
         self._v = np.zeros((p.N, p.nu), real)
         self._x = np.zeros((p.N + 1, p.nx), real)
-        self._work = np.zeros(int(lib.quadx_lq_work_bytes()) + 64, np.uint8)
-        work_ptr = self._work.ctypes.data
-        work_ptr += (-work_ptr) % 64
         self._work_ptr = ctypes.c_void_p(work_ptr)
         self._info = _Info()
         self._real = real

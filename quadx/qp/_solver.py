@@ -15,7 +15,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.qp._build import HOST_FLAGS, build_library
+from quadx.qp._build import HOST_FLAGS, build_library, load_with_workspace
 from quadx.qp._cformat import Precision
 from quadx.qp._generate import QPSource, generate_c
 from quadx.qp._problem import MPCProblem
@@ -126,13 +126,12 @@ class DualActiveSetSolver:
         self.source: QPSource = generate_c(problem, precision=precision, max_changes=max_changes)
         self.library: Path = build_library(self.source, flags=HOST_FLAGS, directory=directory)
         self.warm_start = bool(warm_start)
-        lib = ctypes.CDLL(str(self.library))
+        lib, self._work, work_ptr = load_with_workspace(self.library, "quadx_qp")
         # quadx_qp_solve(work, x0, xref, warm, u, info): called with ctypes objects of exactly
         # these types (c_void_p, c_void_p, c_void_p, c_int, c_void_p, c_void_p), built once, so
         # no argtypes conversion runs per call.
         self._fn = lib.quadx_qp_solve
         self._fn.restype = ctypes.c_int
-        lib.quadx_qp_work_bytes.restype = ctypes.c_ulong
         self._lib = lib
         real = np.float32 if precision == "single" else np.float64
         N, nx, nu = problem.N, problem.nx, problem.nu
@@ -140,9 +139,6 @@ class DualActiveSetSolver:
         self._xref = np.zeros((N + 1, nx), real)
         self._u_real = np.zeros((N, nu), real)
         self._u = self._u_real if real is np.float64 else np.zeros((N, nu))
-        self._work = np.zeros(int(lib.quadx_qp_work_bytes()) + 64, np.uint8)
-        work_ptr = self._work.ctypes.data
-        work_ptr += (-work_ptr) % 64  # aligned for any member
         self._info = _info_type(problem.nv)()
         self._active = np.ctypeslib.as_array(self._info.active)
         self._upper = np.ctypeslib.as_array(self._info.upper)
