@@ -369,3 +369,14 @@ def test_a_roll_flip_ends_the_run(crazyflie):
     assert res.diverged and "flipped over" in res.message, res.message
     assert abs(res.X[-1, 7]) < 1e-9 and 80.0 < abs(math.degrees(res.X[-1, 6])) < 90.0
     assert (vehicle_lost(res.X) == -1).all()  # the log ends at the last state before
+
+
+def test_vehicle_lost_one_state_equals_the_batched_rule():
+    """The runner's per-step call (one state) and the campaign's (a trajectory) give one verdict."""
+    rng = np.random.default_rng(0)
+    X = rng.uniform(-3.2, 3.2, (4000, 12))
+    X[::97, 3] = np.nan
+    X[::89, 7] = math.radians(89.2)
+    rows = np.array([int(vehicle_lost(x)) for x in X])
+    np.testing.assert_array_equal(rows, vehicle_lost(X))
+    assert set(rows.tolist()) == {-1, 0, 1, 2}

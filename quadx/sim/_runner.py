@@ -80,6 +80,13 @@ def vehicle_lost(X: np.ndarray) -> np.ndarray:
         The first reason that applies, or -1.
     """
     X = np.asarray(X, dtype=float)
+    if X.ndim == 1:  # one state, the closed loop's every step: the same tests on plain floats
+        if not np.isfinite(X).all():
+            return np.int64(0)
+        phi, theta = float(X[_IPHI]), float(X[_ITHETA])
+        if not abs(theta) < THETA_LIMIT:
+            return np.int64(1)
+        return np.int64(-1 if math.cos(phi) * math.cos(theta) > 0.0 else 2)
     finite = np.isfinite(X).all(axis=-1)
     with np.errstate(invalid="ignore"):
         phi, theta = X[..., _IPHI], X[..., _ITHETA]
