@@ -157,5 +157,14 @@ def test_benchmarks_of_the_three_solvers_side_by_side():
     assert tuned["tuned_nlpsol_fallbacks"] == 0
     assert tuned["tuned_nlpsol_rmse_m"] == pytest.approx(ipopt["rmse_m"], abs=1e-8)  # the same NLP
     assert ipopt["ratio_vs_tuned_nlpsol"] == pytest.approx(ipopt["median_ms"] / tuned["tuned_nlpsol_median_ms"])
+    floor = ipopt["ipopt_floor"]  # the run's warm problems replayed: as run, capped at 1 and 0 iterations
+    assert floor["problems"] == ipopt["steps"] - 1  # every step but the cold first one
+    assert floor["one_iteration_mean_iterations"] == 1.0 and floor["no_iteration_mean_iterations"] == 0.0
+    cold = ipopt["mean_iterations"] * ipopt["steps"] - floor["replay_mean_iterations"] * floor["problems"]
+    assert cold >= 1 and cold == pytest.approx(round(cold), abs=1e-6)  # the replay took the run's iterations
+    for name in ("replay", "one_iteration", "no_iteration"):
+        ratio = floor[f"{name}_median_ms"] / floor["tuned_nlpsol_median_ms"]
+        key = "ratio_vs_tuned_nlpsol" if name == "replay" else f"{name}_ratio_vs_tuned_nlpsol"
+        assert floor[key] == pytest.approx(ratio)
     sqp = results["nmpc-sqp/task-b"]
     assert sqp["mean_qp_iterations"] == 0.0 and sqp["compiled"]  # Riccati only: no bound active

@@ -16,9 +16,11 @@ The comparator of ``nmpc-ipopt/task-b``, run in the same process right after it
 warm start from the shifted solution with ``warm_start_init_point``, bound pushes of 1e-9 and
 ``mu_init`` 1e-6 (the fastest of 1e-2 .. 1e-8 on task B), output off -- but IPOPT's linear
 algebra and scaling at their defaults and CasADi's derivatives of the whole NLP. Also there:
-our NLP with CasADi's whole-NLP derivatives in its virtual machine. ``nmpc-opti-baseline/task-b``
-is a plain ``casadi.Opti`` script of the same problem (MX graph, no ``expand``, primal warm
-start).
+our NLP with CasADi's whole-NLP derivatives in its virtual machine. ``ipopt_floor`` replays
+the run's warm problems, interleaved, with our IPOPT as run, capped at one Newton step and at
+none, and with the comparator: the least a single-step warm start could cost, in the same ratio.
+``nmpc-opti-baseline/task-b`` is a plain ``casadi.Opti`` script of the same problem (MX graph,
+no ``expand``, primal warm start).
 """
 
 from __future__ import annotations
@@ -93,7 +95,7 @@ def _figures(params: QuadParams, controller, reference, x0: np.ndarray, steps: i
 def _nmpc_task(name: str, quick: bool = False, *, solver: str = "ipopt") -> dict:
     params, reference, x0, steps = _task(name, quick)
     settings = dataclasses.replace(TASKS[name].nmpc_settings(), solver=solver)
-    mpc, build_s = _timed(lambda: NMPC(params, reference, settings=settings, fallback="lqr"))
+    mpc, build_s = _timed(lambda: _RecordingNMPC(params, reference, settings=settings, fallback="lqr"))
     figures = _figures(params, mpc, reference, x0, steps)
     figures.update(build_s=build_s, compiled=mpc.compiled)
     if name == "b" and solver == "ipopt":
@@ -102,6 +104,7 @@ def _nmpc_task(name: str, quick: bool = False, *, solver: str = "ipopt") -> dict
         plain = NMPC(params, reference, settings=NMPCSettings(**_plain_fields()))
         base = _figures(params, plain, reference, x0, steps)
         figures["ratio_vs_tuned_nlpsol"] = figures["median_ms"] / expert["median_ms"]
+        figures["ipopt_floor"] = _ipopt_floor(params, reference, settings, mpc.problems, tuned, rounds=3)
         figures["baselines"] = {
             "tuned_nlpsol_median_ms": expert["median_ms"],
             "tuned_nlpsol_p90_ms": expert["p90_ms"],
@@ -113,6 +116,67 @@ def _nmpc_task(name: str, quick: bool = False, *, solver: str = "ipopt") -> dict
             "nlpsol_sx_whole_nlp_derivatives_vm_mean_iterations": base["mean_iterations"],
         }
     return figures
+
+
+class _RecordingNMPC(NMPC):
+    """The NMPC, keeping every warm solve's problem for :func:`_ipopt_floor`.
+
+    ``problems`` holds ``(w0, p, lam_x0, lam_g0)`` of each warm-started solve since the last reset.
+    """
+
+    def reset(self) -> None:
+        """Forget the plan, the counters and the recorded problems."""
+        super().reset()
+        self.problems: list[tuple[np.ndarray, ...]] = []
+
+    def _nlpsol_call(self, warm: bool, w0, p, lam_x0, lam_g0) -> tuple[tuple | None, dict]:
+        if warm:
+            self.problems.append(tuple(np.array(a, dtype=float) for a in (w0, p, lam_x0, lam_g0)))
+        return super()._nlpsol_call(warm, w0, p, lam_x0, lam_g0)
+
+
+def _ipopt_floor(params: QuadParams, reference, settings: NMPCSettings, problems, tuned: NMPC, *, rounds: int) -> dict:
+    """What IPOPT costs at fewer iterations: the same warm problems replayed, interleaved.
+
+    Each recorded warm solve of the closed loop is solved again by our warm IPOPT as it is, by
+    the same IPOPT capped at one iteration and at none (``max_iter`` 1 and 0: one Newton step
+    after IPOPT's per-solve set-up, and the set-up alone), and by the tuned comparator, one after
+    the other for each problem (so load drifts hit all four alike), ``rounds`` times over.
+
+    Returns
+    -------
+    dict
+        ``problems``, ``rounds``; per solver ``*_median_ms`` (wall time of the solver call) and
+        ``*_mean_iterations``; the ratios of the medians to the comparator's:
+        ``ratio_vs_tuned_nlpsol`` (as run), ``one_iteration_ratio_vs_tuned_nlpsol`` (what a warm
+        start that needs a single Newton step could reach at best) and
+        ``no_iteration_ratio_vs_tuned_nlpsol`` (IPOPT's set-up alone).
+    """
+
+    def capped(max_iter: int) -> NMPC:
+        options = {**settings.ipopt_options, "max_iter": max_iter}
+        return NMPC(params, reference, settings=dataclasses.replace(settings, ipopt_options=options), fallback=None)
+
+    solvers = {"replay": NMPC(params, reference, settings=settings, fallback=None), "one_iteration": capped(1)}
+    solvers.update(no_iteration=capped(0), tuned_nlpsol=tuned)
+    times: dict[str, list[float]] = {name: [] for name in solvers}
+    iterations: dict[str, list[int]] = {name: [] for name in solvers}
+    for _ in range(rounds):
+        for problem in problems:
+            for name, solver in solvers.items():
+                t0 = time.perf_counter()
+                _, stats = solver._nlpsol_call(True, *problem)
+                times[name].append(time.perf_counter() - t0)
+                iterations[name].append(int(stats["iter_count"]))
+    out: dict = {"problems": len(problems), "rounds": rounds}
+    for name in solvers:
+        out[f"{name}_median_ms"] = float(np.median(times[name]) * 1e3)
+        out[f"{name}_mean_iterations"] = float(np.mean(iterations[name]))
+    base = out["tuned_nlpsol_median_ms"]
+    out["ratio_vs_tuned_nlpsol"] = out["replay_median_ms"] / base
+    out["one_iteration_ratio_vs_tuned_nlpsol"] = out["one_iteration_median_ms"] / base
+    out["no_iteration_ratio_vs_tuned_nlpsol"] = out["no_iteration_median_ms"] / base
+    return out
 
 
 def _plain_fields() -> dict:
