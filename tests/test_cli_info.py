@@ -56,6 +56,21 @@ def test_bench_quick_json(capsys):
 
 def test_bench_unknown_name(capsys):
     assert main(["bench", "--only", "nope/none"]) == 2
+    assert "no benchmark matches ['nope/none']; available: [" in capsys.readouterr().err
+    assert main(["bench", "--list", "--only", "nope"]) == 2
+
+
+def test_bench_list_names_without_running(capsys):
+    from quadx.bench import BENCHMARKS
+
+    names = run_json(capsys, ["bench", "--list", "--json"])["benchmarks"]
+    assert names == list(BENCHMARKS) and len(set(names)) == len(names)
+    contract = ["sim/rk4-rollout", "nmpc-ipopt/task-b", "rti/task-b", "linear-mpc/task-b", "codegen/mpc-step"]
+    assert set(contract) <= set(names)
+    mcu = run_json(capsys, ["bench", "--list", "--only", "mcu/", "nmpc-ipopt", "--json"])["benchmarks"]
+    assert mcu == [n for n in names if n.startswith(("mcu/", "nmpc-ipopt/"))] and "mcu/lqr-step" in mcu
+    assert main(["bench", "--list", "--only", "rti"]) == 0
+    assert capsys.readouterr().out.split() == ["rti/task-a", "rti/task-b"]
 
 
 def test_every_subcommand_help_shows_an_example(capsys):

@@ -5,6 +5,6 @@ and returns a dict of its figures; peers measured side by side in the same proce
 ``baselines`` so ratios, not absolute times, carry the conclusion.
 """
 
-from quadx.bench._registry import BENCHMARKS, machine_info, register, run_benchmarks
+from quadx.bench._registry import BENCHMARKS, benchmark_names, machine_info, register, run_benchmarks
 
-__all__ = ["BENCHMARKS", "machine_info", "register", "run_benchmarks"]
+__all__ = ["BENCHMARKS", "benchmark_names", "machine_info", "register", "run_benchmarks"]

@@ -13,7 +13,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["BENCHMARKS", "best_time", "machine_info", "register", "register_tasks", "run_benchmarks"]
+__all__ = ["BENCHMARKS", "benchmark_names", "best_time", "machine_info", "register", "register_tasks", "run_benchmarks"]
 
 #: name -> function(quick: bool) -> dict of figures
 BENCHMARKS: dict[str, Callable[..., dict[str, Any]]] = {}
@@ -96,6 +96,26 @@ def machine_info() -> dict[str, Any]:
     }
 
 
+def benchmark_names(only: list[str] | None = None) -> list[str]:
+    """The registered benchmarks' names, in run order, or those ``only`` selects.
+
+    Parameters
+    ----------
+    only : list of str, optional
+        Names or name prefixes (``"nmpc-ipopt"`` or ``"mcu/"``); default all.
+
+    Raises
+    ------
+    ValueError
+        ``only`` selects nothing (the message lists what is available).
+    """
+    _load_all()
+    names = [n for n in BENCHMARKS if not only or any(n == o or n.startswith(o.rstrip("/") + "/") for o in only)]
+    if only and not names:
+        raise ValueError(f"no benchmark matches {only}; available: {sorted(BENCHMARKS)}")
+    return names
+
+
 def run_benchmarks(only: list[str] | None = None, *, quick: bool = False, progress: bool = False) -> dict[str, Any]:
     """Run the registered benchmarks, or those ``only`` selects.
 
@@ -109,10 +129,7 @@ def run_benchmarks(only: list[str] | None = None, *, quick: bool = False, progre
     progress : bool
         Print each benchmark's name on stderr as it starts.
     """
-    _load_all()
-    names = [n for n in BENCHMARKS if not only or any(n == o or n.startswith(o.rstrip("/") + "/") for o in only)]
-    if only and not names:
-        raise ValueError(f"no benchmark matches {only}; available: {sorted(BENCHMARKS)}")
+    names = benchmark_names(only)
     results = []
     for name in names:
         if progress:

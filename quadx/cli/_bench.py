@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from quadx.bench import run_benchmarks
+from quadx.bench import benchmark_names, run_benchmarks
 from quadx.cli._common import add_command, print_json
 
 
@@ -21,11 +21,19 @@ def add_parser(sub) -> None:
     )
     p.add_argument("--only", nargs="+", default=None, metavar="NAME", help="benchmark names or prefixes")
     p.add_argument("--quick", action="store_true", help="smaller problems (a smoke test, not a measurement)")
+    p.add_argument("--list", action="store_true", help="list the benchmarks (or those --only selects), run none")
 
 
 def run(args: argparse.Namespace) -> int:
     """Run ``quadx bench``."""
     try:
+        if args.list:
+            names = benchmark_names(args.only)
+            if args.json:
+                print_json({"benchmarks": names})
+            else:
+                print("\n".join(names))
+            return 0
         report = run_benchmarks(args.only, quick=args.quick, progress=True)
     except ValueError as exc:
         print(f"quadx bench: error: {exc}", file=sys.stderr)
