@@ -97,7 +97,9 @@ def machine_info() -> dict[str, Any]:
 
 
 def benchmark_names(only: list[str] | None = None) -> list[str]:
-    """The registered benchmarks' names, in run order, or those ``only`` selects.
+    """The benchmarks' names, in run order.
+
+    All registered ones, or those ``only`` selects.
 
     Parameters
     ----------
