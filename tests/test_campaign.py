@@ -203,6 +203,18 @@ def test_example_specs_load():
     assert lqr.n_runs == 200 and lqr.data["simulation"] == {"dt": 0.05, "steps": 60, "plant": "rk4", "substeps": 1}
 
 
+def test_a_validated_spec_validates_to_itself():
+    """Every example's validated data is a spec again, the same one (duration and its steps both)."""
+    for path in sorted(EXAMPLES.glob("*.toml")):
+        spec = load_spec(path)
+        again = spec_from_dict(spec.data)
+        assert again.data == spec.data and again.digest() == spec.digest(), path.name
+        assert [r.config for r in again.runs()] == [r.config for r in spec.runs()], path.name
+    assert "duration" in load_spec(EXAMPLES / "lqr-wind.toml").data["simulation"]  # the case that failed
+    with pytest.raises(ParameterError, match=r"steps = 30 and duration = 2.0 s disagree at dt = 0.05 s \(40 steps\)"):
+        spec_from_dict({"simulation": {"dt": 0.05, "duration": 2.0, "steps": 30}})
+
+
 def test_sweeping_duration_or_dt_sets_the_steps():
     spec = spec_from_dict(
         {

@@ -335,10 +335,14 @@ def _check_simulation(data: Mapping[str, Any]) -> dict[str, Any]:
     dt = _number(sim, "dt", "simulation", 0.05)
     if dt <= 0:
         raise _err("simulation", f"dt must be positive, got {dt!r}")
-    if "steps" in sim and "duration" in sim:
-        raise _err("simulation", "give steps or duration, not both")
     if "duration" in sim:
         steps = round(_number(sim, "duration", "simulation", 0.0) / dt)
+        if "steps" in sim and sim["steps"] != steps:  # both: a validated spec's data, or a contradiction
+            raise _err(
+                "simulation",
+                f"steps = {sim['steps']!r} and duration = {sim['duration']!r} s disagree at dt = {dt!r} s "
+                f"({steps} steps): give one of them",
+            )
     else:
         steps = sim.get("steps", 60)
     if isinstance(steps, bool) or not isinstance(steps, int) or steps < 1:
