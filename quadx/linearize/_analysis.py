@@ -15,7 +15,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from quadx.errors import ParameterError
@@ -59,6 +58,8 @@ class Controllability:
 
 
 def _ab(sys_or_A, B=None) -> tuple[np.ndarray, np.ndarray]:
+    import control
+
     if isinstance(sys_or_A, control.StateSpace):
         if B is not None:
             raise TypeError("give either a StateSpace or (A, B), not both")
@@ -141,6 +142,8 @@ def controllability(sys_or_A, B=None) -> Controllability:
     2
     """
     A, B = _ab(sys_or_A, B)
+    import control
+
     C = np.asarray(control.ctrb(A, B), dtype=float)
     sv = np.linalg.svd(C, compute_uv=False)
     return Controllability(

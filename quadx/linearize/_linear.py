@@ -14,10 +14,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import casadi as ca
-import control
 import numpy as np
 
 from quadx.errors import ParameterError
@@ -34,6 +33,9 @@ from quadx.names import (
     WRENCH_UNITS,
 )
 from quadx.params import QuadParams
+
+if TYPE_CHECKING:  # python-control takes about a second to import: it is imported where used
+    import control
 
 __all__ = ["InputKind", "Linearization", "discretize", "jacobian_functions", "linearize"]
 
@@ -133,6 +135,8 @@ class Linearization:
             Sample time, s: if given, the zero-order-hold discretisation (:func:`discretize`).
         """
         n = len(self.state_names)
+        import control
+
         sys = control.ss(
             self.A,
             self.B,
@@ -251,6 +255,8 @@ def discretize(sys: control.StateSpace | Linearization, dt: float) -> control.St
         raise ParameterError(f"dt must be a positive finite sample time in s, got {dt!r}")
     if isinstance(sys, Linearization):
         sys = sys.state_space()
+    import control
+
     if not isinstance(sys, control.StateSpace) or not sys.isctime(strict=True):
         raise ParameterError("sys must be a continuous-time control.StateSpace or a Linearization")
     return control.c2d(sys, dt, method="zoh")

@@ -17,9 +17,8 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from quadx.errors import ParameterError
@@ -28,6 +27,9 @@ from quadx.linearize._linear import InputKind, Linearization, linearize
 from quadx.linearize._trim import Trim, hover_trim
 from quadx.names import INPUT_NAMES, ROTOR_STATE_NAMES, STATE_NAMES, WRENCH_NAMES
 from quadx.params import QuadParams
+
+if TYPE_CHECKING:  # python-control takes about a second to import: it is imported where used
+    import control
 
 __all__ = [
     "DEFAULT_STATE_DEVIATION",
@@ -280,6 +282,8 @@ def _scaled_lqr(
     Az = A * dx[None, :] / dx[:, None]
     Bz = B * du[None, :] / dx[:, None]
     Qz, Rz = Q * np.outer(dx, dx), R * np.outer(du, du)
+    import control
+
     Kz, Sz, E = (control.dlqr if discrete else control.lqr)(Az, Bz, Qz, Rz)
     K = np.asarray(Kz) * du[:, None] / dx[None, :]
     S = np.asarray(Sz) / np.outer(dx, dx)
@@ -370,6 +374,8 @@ def design_lqr(
     sys = lin.state_space(dt)
     A = lin.A if dt is None else np.asarray(sys.A)
     if names_x == STATE_NAMES:
+        import control
+
         K, S, E = (control.lqr if dt is None else control.dlqr)(sys, Qm, Rm)
     else:
         K, S, E = _scaled_lqr(A, np.asarray(sys.B), Qm, Rm, discrete=dt is not None)
