@@ -160,7 +160,7 @@ def run_demo(
         full-plant flights (:attr:`DemoRuns.full_plant`) are as long.
     figure8_duration : float
         Flights on benchmark task B's figure-eight (dt 0.05 s, N = 20) from rest at (0, 0, 1), s:
-        the IPOPT NMPC, its real-time iteration (RTI, HPIPM) and the linear MPC (OSQP).
+        the IPOPT NMPC, its real-time iteration (RTI, HPIPM) and the linear MPC (dual active set).
     progress : bool
         Progress bars on stderr.
 

@@ -137,10 +137,10 @@ def _controllers():
     task = TASK_B
     return {
         "rti": lambda p, r: RTI(p, r, settings=task.rti_settings(), fallback="lqr"),
-        "linear-mpc": lambda p, r: LinearMPC(p, r, settings=task.linear_mpc_settings(), fallback="lqr"),
-        "linear-mpc-das": lambda p, r: LinearMPC(
-            p, r, settings=dataclasses.replace(task.linear_mpc_settings(), qp_solver="das"), fallback="lqr"
+        "linear-mpc-osqp": lambda p, r: LinearMPC(
+            p, r, settings=dataclasses.replace(task.linear_mpc_settings(), qp_solver="osqp"), fallback="lqr"
         ),
+        "linear-mpc-das": lambda p, r: LinearMPC(p, r, settings=task.linear_mpc_settings(), fallback="lqr"),
         "nmpc": lambda p, r: NMPC(p, r, settings=task.nmpc_settings(), fallback="lqr"),
     }
 
@@ -151,8 +151,8 @@ _RECORD_FIELDS = ("status", "success", "iterations", "fallback", "saturated", "a
 
 @pytest.mark.parametrize(
     "name, model",
-    [("rti", "seed"), ("linear-mpc", "seed"), ("linear-mpc-das", "seed"), ("nmpc", "seed"), ("rti", "full"),
-     ("linear-mpc", "full"), ("linear-mpc-das", "full")],
+    [("rti", "seed"), ("linear-mpc-osqp", "seed"), ("linear-mpc-das", "seed"), ("nmpc", "seed"), ("rti", "full"),
+     ("linear-mpc-osqp", "full"), ("linear-mpc-das", "full")],
 )  # fmt: skip
 def test_the_fast_path_flies_the_general_path_bit_for_bit(name, model):
     """Task B's figure-eight (80 steps; 40 for the NMPC and the 16-state model): commands, states, records, plan."""

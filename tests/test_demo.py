@@ -29,7 +29,11 @@ from quadx.sim import hover_reference, run_closed_loop, tilted_state
 from quadx.tasks import TASK_B
 
 PNGS = ("path_3d.png", "nmpc_states.png", "lqr_states.png", "solve_times.png")
-MPC_RUNS = {"nmpc-figure8": "nmpc (IPOPT)", "rti-figure8": "rti (HPIPM)", "linear-mpc-figure8": "linear mpc (OSQP)"}
+MPC_RUNS = {
+    "nmpc-figure8": "nmpc (IPOPT)",
+    "rti-figure8": "rti (HPIPM)",
+    "linear-mpc-figure8": "linear mpc (dual active set)",
+}
 
 
 @pytest.fixture(scope="module")
@@ -159,7 +163,7 @@ def test_solve_time_figure_has_a_histogram_per_controller(demo):
     assert (ax.get_xlabel(), ax.get_ylabel()) == ("solve time per step [ms]", "steps [count]")
     assert len(ax.containers) == 4  # one histogram per run
     legend = _legend(ax)
-    labels = {"nmpc-ipopt": "nmpc-figure8", "rti-hpipm": "rti-figure8", "linear-mpc-osqp": "linear-mpc-figure8"}
+    labels = {"nmpc-ipopt": "nmpc-figure8", "rti-hpipm": "rti-figure8", "linear-mpc-das": "linear-mpc-figure8"}
     for entry, (label, run) in zip(legend, labels.items(), strict=False):
         assert entry == f"{label} (median {runs[run]['solve_ms']['median']:.3f} ms)"
     assert legend[3].startswith("lqr (median ")

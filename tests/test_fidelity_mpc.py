@@ -48,13 +48,14 @@ TASK_B_RMSE_M = 0.06913384
 #: Seconds the seed-prediction MPCs are flown on the full plant: they flip over well before.
 FLIP_FLIGHT_S = 2.0
 
-#: The MPCs of task B, each from TASK_B's settings; ``"linear-mpc-das"`` the exact dual active set.
+#: The MPCs of task B, each from TASK_B's settings; ``"linear-mpc"`` on its default QP solver (the
+#: exact dual active set), ``"linear-mpc-osqp"`` on OSQP.
 MPCS: dict[str, Callable] = {
     "nmpc": lambda p, ref: NMPC(p, ref, settings=TASK_B.nmpc_settings()),
     "rti": lambda p, ref: RTI(p, ref, settings=TASK_B.rti_settings()),
     "linear-mpc": lambda p, ref: LinearMPC(p, ref, settings=TASK_B.linear_mpc_settings()),
-    "linear-mpc-das": lambda p, ref: LinearMPC(
-        p, ref, settings=dataclasses.replace(TASK_B.linear_mpc_settings(), qp_solver="das")
+    "linear-mpc-osqp": lambda p, ref: LinearMPC(
+        p, ref, settings=dataclasses.replace(TASK_B.linear_mpc_settings(), qp_solver="osqp")
     ),
 }
 
@@ -104,7 +105,7 @@ def flight(full) -> Callable[[str, str], Flight]:
 @pytest.mark.parametrize("kind", list(MPCS))
 def test_full_prediction_tracks_the_figure_eight_on_the_full_plant(flight, kind):
     """Measured (2026-12-15): NMPC 0.0765 m (1.11 x 0.0691), RTI 0.0765 (1.07 x 0.0715), linear MPC
-    0.0910 (1.13 x 0.0809), its dual active set 0.0905 (1.12 x 0.0809)."""
+    (the dual active set) 0.0905 (1.12 x 0.0809), on OSQP 0.0910 (1.13 x 0.0809)."""
     own, fl = flight(kind, "own"), flight(kind, "full")
     res = fl.result
     assert fl.controller.nx == 16 and res.X.shape == (TASK_B.steps + 1, 16)
@@ -252,7 +253,9 @@ def test_the_tilt_box_holds_with_motor_states(full, kind):
     mpc = {
         "nmpc": lambda: NMPC(full, ref, settings=NMPCSettings(tilt_max_deg=10.0, compiled=False), fallback=None),
         "rti": lambda: RTI(full, ref, settings=RTISettings(tilt_max_deg=10.0, compiled=False), fallback=None),
-        "linear-mpc": lambda: LinearMPC(full, ref, settings=LinearMPCSettings(tilt_max_deg=10.0), fallback=None),
+        "linear-mpc": lambda: LinearMPC(
+            full, ref, settings=LinearMPCSettings(qp_solver="osqp", tilt_max_deg=10.0), fallback=None
+        ),
     }[kind]()
     mpc(0.0, hover_trim(full, position=(0.0, 0.0, 1.0)).x)
     X, box = mpc.prediction.X, mpc.settings.tilt_box_rad

@@ -21,11 +21,13 @@ benchmark's baseline: MX graph, CasADi's own whole-NLP derivatives, no compiled 
 than the project's RMSE bar of 1e-6 m, and 500 times the spread measured across tolerances);
 the independent routes must agree with it to 1e-9 m.
 
-The linear MPC's figure (0.081 m in the README) is not of that kind. Its QP (the same task, the
-model linearised at hover, ``LinearMPCSettings`` with N = 20, dt = 0.05 s, Q, R, Q_e = 10 Q) is
-strictly convex, so its exact solution is unique: OSQP at eps 1e-10 with polishing gives
-0.08091526 m, pinned to 1e-7 m. At the default eps_abs = eps_rel = 1e-3, unpolished, each
-step's move is only within OSQP's tolerance of that solution and the RMSE reads 0.08092420 m,
+The linear MPC's figure (0.081 m in the README) is of that kind too, one level down. Its QP (the
+same task, the model linearised at hover, ``LinearMPCSettings`` with N = 20, dt = 0.05 s, Q, R,
+Q_e = 10 Q) is strictly convex, so its exact solution is unique, and the default QP solver, the
+dual active set of ``quadx.qp``, returns it (to rounding): its RMSE reads 0.08091526 m, pinned to
+1e-7 m. An unrelated solver reaches the same value: OSQP (ADMM) at eps 1e-10 with polishing
+agrees with it to 1e-9 m. OSQP at its own default eps_abs = eps_rel = 1e-3, unpolished, stops
+each step's move only within its tolerance of that solution, and the RMSE reads 0.08092420 m,
 9e-6 m away: a value of OSQP's iterate path, reproducible on one build but not to the 1e-6 m
 bar across machines. It is pinned to the exact value within 5e-5 m (five times the measured gap).
 
@@ -52,7 +54,7 @@ from quadx.tasks import TASK_B
 TASK_B_RMSE_M = 0.06913384
 #: The same flight's ``metrics["rmse_m"]`` (steps 0..200), m.
 TASK_B_METRICS_RMSE_M = 0.06896165
-#: The linear MPC's task-B RMSE with its QPs solved exactly (steps 1..200), m.
+#: The linear MPC's task-B RMSE with its QPs solved exactly (steps 1..200), m: the default's.
 TASK_B_LINEAR_MPC_EXACT_RMSE_M = 0.08091526
 #: The RTI's task-B RMSE with its QPs solved exactly (steps 1..200), m.
 TASK_B_RTI_EXACT_RMSE_M = 0.07145122
@@ -122,21 +124,30 @@ def test_a_separately_written_nlp_gives_the_same_rmse(pinned):
     assert all(r.success for r in opti.records)
 
 
-def _linear_settings(**osqp):
-    return dataclasses.replace(TASK_B.linear_mpc_settings(), **osqp)
+def _linear_settings(**changes):
+    return dataclasses.replace(TASK_B.linear_mpc_settings(), **changes)
 
 
-def test_linear_mpc_rmse_is_its_exact_qps_within_osqps_tolerance():
+def test_the_default_linear_mpc_flies_its_exact_qps_by_two_qp_solvers():
+    """The default (the dual active set) is the exact value; OSQP at 1e-10 agrees, at 1e-3 is near."""
+    assert TASK_B.linear_mpc_settings().qp_solver == "das"
+    default_rmse, default = _fly(lambda p, ref: LinearMPC(p, ref, settings=_linear_settings()))
+    assert default_rmse == pytest.approx(TASK_B_LINEAR_MPC_EXACT_RMSE_M, abs=1e-7)
+    assert default.metrics["fallbacks"] == 0 and all(r.status == "solved" for r in default.records)
     exact_rmse, exact = _fly(
         lambda p, ref: LinearMPC(
-            p, ref, settings=_linear_settings(eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100_000)
+            p,
+            ref,
+            settings=_linear_settings(qp_solver="osqp", eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=100_000),
         )
     )
-    assert exact_rmse == pytest.approx(TASK_B_LINEAR_MPC_EXACT_RMSE_M, abs=1e-7)
+    assert exact_rmse == pytest.approx(default_rmse, abs=1e-9)
     assert exact.metrics["fallbacks"] == 0
-    default_rmse, default = _fly(lambda p, ref: LinearMPC(p, ref, settings=_linear_settings()))
-    assert default_rmse == pytest.approx(TASK_B_LINEAR_MPC_EXACT_RMSE_M, abs=5e-5)
-    assert default.metrics["fallbacks"] == 0
+    np.testing.assert_allclose(exact.U, default.U, rtol=0, atol=1e-6)  # the same moves, step by step
+    osqp_rmse, osqp = _fly(lambda p, ref: LinearMPC(p, ref, settings=_linear_settings(qp_solver="osqp")))
+    assert osqp_rmse == pytest.approx(TASK_B_LINEAR_MPC_EXACT_RMSE_M, abs=5e-5)
+    assert osqp_rmse != default_rmse  # OSQP's iterate, not the optimum
+    assert osqp.metrics["fallbacks"] == 0
 
 
 def _rti(**qp):

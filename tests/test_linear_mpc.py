@@ -1,4 +1,5 @@
-"""The linear MPC with real OSQP: the discrete LQR as oracle, bounds, tracking, failures."""
+"""The linear MPC on its default QP solver (the dual active set) and on OSQP: the discrete LQR as
+oracle, bounds, tracking, failures."""
 
 from __future__ import annotations
 
@@ -15,15 +16,22 @@ DT = 0.05
 Q = np.diag(DEFAULT_Q)
 R = 1e-6 * np.eye(4)
 TIGHT = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 100000}
-#: Task B's RMSE (m) of the linear MPC before its step became the shared template (quadx bench,
-#: linear-mpc/task-b: OSQP at its default tolerances, so the figure is OSQP's iterate, not the QP optimum).
-TASK_B_RMSE_M = 0.08092419507302283
+#: Task B's RMSE (m) of the default linear MPC (quadx bench, linear-mpc/task-b): its QPs solved
+#: exactly by the dual active set, so the figure is the QP optimum's (tests/test_golden_rmse.py).
+TASK_B_RMSE_M = 0.08091525787613653
+#: The same on OSQP at its default tolerances (linear-mpc-osqp/task-b), the value from before the
+#: step became the shared template: OSQP's iterate, within its tolerance of the optimum.
+TASK_B_OSQP_RMSE_M = 0.08092419507302283
 
 
-def test_without_active_constraints_the_first_move_is_the_dlqr_move(crazyflie):
-    """DARE terminal cost: the finite-horizon optimum is the infinite-horizon LQR law."""
+@pytest.mark.parametrize("qp_solver", ["das", "osqp"])
+def test_without_active_constraints_the_first_move_is_the_dlqr_move(crazyflie, qp_solver):
+    """DARE terminal cost: the finite-horizon optimum is the infinite-horizon LQR law (the dual
+    active set exactly, OSQP at tight tolerances with polishing)."""
     lqr = design_lqr(crazyflie, Q=Q, R=R, dt=DT)
-    settings = LinearMPCSettings(N=20, dt=DT, Q=Q, R=1e-6, **TIGHT)
+    tight = TIGHT if qp_solver == "osqp" else {}
+    settings = LinearMPCSettings(N=20, dt=DT, Q=Q, R=1e-6, qp_solver=qp_solver, **tight)
+    assert LinearMPCSettings().qp_solver == "das"  # the default
     mpc = LinearMPC(crazyflie, hover_reference((0, 0, 1)), settings=settings, fallback=None)
     np.testing.assert_allclose(mpc.Q_e, lqr.S, rtol=1e-10)
     e = np.zeros(12)
@@ -37,7 +45,7 @@ def test_without_active_constraints_the_first_move_is_the_dlqr_move(crazyflie):
 
 def test_with_saturation_active_inputs_stay_in_bounds(crazyflie):
     ref = point_reference((3.0, -2.0, 3.0))
-    settings = LinearMPCSettings(tilt_max_deg=25.0, polishing=True)
+    settings = LinearMPCSettings(qp_solver="osqp", tilt_max_deg=25.0, polishing=True)  # OSQP: the tilt box
     mpc = LinearMPC(crazyflie, ref, settings=settings, fallback=None)
     res = run_closed_loop(crazyflie, mpc, np.zeros(12), 30 * DT, DT, reference=ref)
     assert mpc.n_fallbacks == 0
@@ -53,11 +61,14 @@ def test_with_saturation_active_inputs_stay_in_bounds(crazyflie):
     assert np.abs(mpc.prediction.X[1:, 6:8]).max() <= box * (1 + 1e-2)
 
 
-def test_figure_eight_is_tracked(crazyflie, fly_task_b):
-    mpc = LinearMPC(crazyflie, figure8_reference(), settings=LinearMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q))
+@pytest.mark.parametrize("qp_solver", ["das", "osqp"])
+def test_figure_eight_is_tracked(crazyflie, fly_task_b, qp_solver):
+    settings = LinearMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q, qp_solver=qp_solver)
+    mpc = LinearMPC(crazyflie, figure8_reference(), settings=settings)
     res, rmse = fly_task_b(mpc)
     assert rmse < 0.09  # the linear model's price over the NMPC's 0.0691 m
-    assert rmse == pytest.approx(TASK_B_RMSE_M, abs=1e-6)  # the shared step changed nothing
+    expected = {"das": TASK_B_RMSE_M, "osqp": TASK_B_OSQP_RMSE_M}[qp_solver]
+    assert rmse == pytest.approx(expected, abs=1e-6)  # the shared step changed nothing
     assert mpc.n_fallbacks == 0 and res.metrics["fallbacks"] == 0
     assert tilt_deg(res.X).max() < 40  # the start from rest onto the moving reference
     assert np.mean([r.iterations for r in res.records]) < 40
@@ -65,7 +76,7 @@ def test_figure_eight_is_tracked(crazyflie, fly_task_b):
 
 def test_forced_qp_failure_is_survived_and_counted(crazyflie):
     ref = figure8_reference()
-    mpc = LinearMPC(crazyflie, ref, settings=LinearMPCSettings(max_iter=1, check_termination=1))
+    mpc = LinearMPC(crazyflie, ref, settings=LinearMPCSettings(qp_solver="osqp", max_iter=1, check_termination=1))
     res = run_closed_loop(crazyflie, mpc, TASK_B.x0(), 20 * DT, DT, reference=ref)
     assert len(res.records) == 20 and not res.diverged
     assert all(not r.success and r.fallback == "lqr" for r in res.records)
@@ -75,7 +86,8 @@ def test_forced_qp_failure_is_survived_and_counted(crazyflie):
 
 def test_qp_is_affine_in_the_parameters(crazyflie):
     """The matrices exposed for code generation reproduce the controller's QP vectors."""
-    mpc = LinearMPC(crazyflie, figure8_reference(), settings=LinearMPCSettings(tilt_max_deg=20.0))
+    settings = LinearMPCSettings(qp_solver="osqp", tilt_max_deg=20.0)  # OSQP: the tilt box
+    mpc = LinearMPC(crazyflie, figure8_reference(), settings=settings)
     qp = mpc.qp
     x0, X_ref = TASK_B.x0() + 0.01, figure8_reference().sample(DT * np.arange(21))
     q, lb, ub = qp.vectors(x0, X_ref)
@@ -145,15 +157,38 @@ def test_simulate_command_reports_the_contract_keys(capsys, controller):
 def test_fast_mpc_benchmarks_smoke_run():
     from quadx.bench import run_benchmarks
 
-    report = run_benchmarks(["rti", "linear-mpc"], quick=True)
+    report = run_benchmarks(["rti", "linear-mpc", "linear-mpc-osqp", "linear-mpc-das"], quick=True)
     names = [r["name"] for r in report["results"]]
-    assert names == ["rti/task-a", "rti/task-b", "linear-mpc/task-a", "linear-mpc/task-b"]
+    assert names == [
+        "rti/task-a",
+        "rti/task-b",
+        "linear-mpc/task-a",
+        "linear-mpc/task-b",
+        "linear-mpc-osqp/task-a",
+        "linear-mpc-osqp/task-b",
+        "linear-mpc-das/task-b",
+    ]
     for res in report["results"]:
         for key in ("median_ms", "p90_ms", "max_ms", "mean_iterations", "rmse_m", "fallbacks"):
             assert isinstance(res[key], (int, float)), (res["name"], key)
         assert res["fallbacks"] == 0
         assert res["median_ms"] <= res["p90_ms"] <= res["max_ms"]
         assert res["call_median_ms"] >= res["median_ms"]  # the whole call contains the solve
-    rti_b, lin_b = report["results"][1], report["results"][3]
+    by_name = {r["name"]: r for r in report["results"]}
+    rti_b, lin_b, osqp_b = by_name["rti/task-b"], by_name["linear-mpc/task-b"], by_name["linear-mpc-osqp/task-b"]
     assert {"prepare_median_ms", "feedback_median_ms", "baselines"} <= set(rti_b)
     assert {"linearisation_ms", "qp_update_median_ms", "qp_solve_median_ms"} <= set(lin_b)
+    # linear-mpc/* is the default linear MPC (the dual active set); OSQP is measured beside it
+    assert lin_b["qp_solver"] == by_name["linear-mpc/task-a"]["qp_solver"] == "das"
+    assert osqp_b["qp_solver"] == by_name["linear-mpc-osqp/task-a"]["qp_solver"] == "osqp"
+    assert (lin_b["qp_variables"], osqp_b["qp_variables"], osqp_b["qp_constraints"]) == (80, 320, 320)
+    for task in ("a", "b"):  # the same QP: OSQP's iterate near the exact solution (1.3e-4 relative on A)
+        exact, osqp = by_name[f"linear-mpc/task-{task}"], by_name[f"linear-mpc-osqp/task-{task}"]
+        assert exact["rmse_m"] == pytest.approx(osqp["rmse_m"], rel=5e-4) and exact["rmse_m"] != osqp["rmse_m"]
+    # the TinyMPC comparison sits on the default's entry; linear-mpc-das/task-b is the same entry
+    peer = lin_b["baselines"]
+    assert peer["tinympc_python_median_ms"] > 0 and peer["tinympc_python_failures"] == 0
+    assert peer["das_single_rmse_m"] == pytest.approx(lin_b["rmse_m"], abs=1e-6)
+    assert {k: v for k, v in by_name["linear-mpc-das/task-b"].items() if k != "name"} == {
+        k: v for k, v in lin_b.items() if k != "name"
+    }

@@ -306,7 +306,7 @@ def _rmse(params, mpc: LinearMPC) -> float:
     return float(np.sqrt(np.mean(np.sum((res.X[1:, 0:3] - P_ref) ** 2, axis=1))))
 
 
-#: linear-mpc/task-b's RMSE (m): OSQP at its default tolerances (eps 1e-3), an inexact iterate.
+#: linear-mpc-osqp/task-b's RMSE (m): OSQP at its default tolerances (eps 1e-3), an inexact iterate.
 OSQP_TASK_B_RMSE_M = 0.08092419507302283
 
 
@@ -318,7 +318,9 @@ def test_the_linear_mpc_on_the_dual_active_set_flies_the_exact_qps_closed_loop(c
     the RMSE by 9e-6 m: both solvers give 0.08092 m to 1e-5, the exact ones agree to 1e-9.
     """
     settings = TASK_B.linear_mpc_settings()
-    tight = dataclasses.replace(settings, eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=400000)
+    tight = dataclasses.replace(
+        settings, qp_solver="osqp", eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=400000
+    )
     exact_rmse = _rmse(crazyflie, LinearMPC(crazyflie, TASK_B.reference(), settings=tight, fallback=None))
     assert exact_rmse == pytest.approx(OSQP_TASK_B_RMSE_M, abs=1e-5)
     for precision, tol in (("double", 1e-9), ("single", 1e-6)):
@@ -358,7 +360,7 @@ def test_the_dual_active_set_refuses_the_tilt_box_and_unknown_names():
         LinearMPCSettings(qp_solver="daqp")
     with pytest.raises(ParameterError, match=r"LinearMPCSettings\.qp_precision must be one of"):
         LinearMPCSettings(qp_solver="das", qp_precision="half")
-    assert LinearMPCSettings().qp_solver == "osqp"  # OSQP stays the default: it also takes the tilt box
+    assert LinearMPCSettings().qp_solver == "das"  # the default: exact, and faster than OSQP
 
 
 def test_the_das_benchmark_runs_beside_its_peer():

@@ -1,15 +1,20 @@
-"""Fast-MPC benchmarks: ``rti/task-*``, ``linear-mpc/task-*`` and ``linear-mpc-das/task-b``.
+"""Fast-MPC benchmarks: ``rti/task-*``, ``linear-mpc/task-*``, ``linear-mpc-osqp/task-*``.
 
 The tasks are :mod:`quadx.tasks`' (as for the NMPC benchmarks: same problem, settings, plant and
 RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`, HPIPM) and the linear MPC
-(:class:`quadx.mpc.LinearMPC`, OSQP, terminal cost 10 Q as in the tasks).
+(:class:`quadx.mpc.LinearMPC`, terminal cost 10 Q as in the tasks): ``linear-mpc/task-*`` is the
+default linear MPC, its QP solved exactly by the dual active set of :mod:`quadx.qp` (double
+precision, warm-started), and ``linear-mpc-osqp/task-*`` the same controller on OSQP
+(``qp_solver="osqp"``, its default tolerances), measured side by side.
+``linear-mpc-das/task-b`` is another name of ``linear-mpc/task-b`` (the same figures, measured
+once per process, as the C export of the codegen benchmarks is built once).
 
 ``median_ms`` etc. are per-step times of the solver work (``StepRecord.solve_s``): for the RTI
 the preparation (shift, linearisation, QP assembly) plus the feedback (QP solve), for the linear
-MPC the QP vector update (forming q, l, u from the state and the window, and handing them to
-OSQP) plus the OSQP solve. ``call_median_ms`` is the whole controller call. What the call adds
-to the solve (medians over the steps): ``call_minus_solve_median_ms``, split into
-``window_median_ms`` (the state check and the reference window with its thrust check,
+MPC the QP solve with its data update (on OSQP: forming q, l, u from the state and the window,
+and handing them to OSQP, then the OSQP solve). ``call_median_ms`` is the whole controller call.
+What the call adds to the solve (medians over the steps): ``call_minus_solve_median_ms``, split
+into ``window_median_ms`` (the state check and the reference window with its thrust check,
 ``StepRecord.extra["window_s"]``; of it ``checks_median_ms``, the two checks) and
 ``rest_median_ms`` (the rest: the solve's own bookkeeping, the fallback and plan, the clip and
 the record). The time split of the solve:
@@ -21,22 +26,24 @@ the record). The time split of the solve:
   CasADi's hpipm plugin (``hpipm_plugin_*``; ``hpipm_plugin_qp_setup_median_ms`` is the plugin
   call allowed zero iterations: copying the QP and creating HPIPM's workspace, on every call) and
   with its OSQP plugin (``osqp_plugin_*``).
-- Linear MPC: ``linearisation_ms`` (once, at construction: Jacobians and ``c2d``),
-  ``qp_update_median_ms`` (q, l, u formed and handed to OSQP), ``qp_solve_median_ms``.
-- Linear MPC on the exact dual active set (``linear-mpc-das/task-b``, :mod:`quadx.qp`, double
-  precision, warm-started): the same figures (``qp_update_median_ms`` is 0: the binding copies
-  the state and window into the C solver's buffers as part of the solve), ``mean_iterations``
-  counting active-set changes; ``baselines`` has the single-precision build
-  (``das_single_*``) and, measured in the same process on the same task as the peer, TinyMPC's
-  Python API (``tinympc_python_*``: ADMM with rho 0.1, passed Q - rho I and R - rho I since it
-  adds rho to both; its terminal weight is its own Riccati matrix, not the task's 10 Q, which
-  it cannot take; solved once at the start before its plans are read;
+- Linear MPC: ``qp_solver``, ``linearisation_ms`` (once, at construction: Jacobians and
+  ``c2d``), ``qp_update_median_ms`` (on OSQP: q, l, u formed and handed to OSQP; 0 on the dual
+  active set, whose binding copies the state and window into the C solver's buffers as part of
+  the solve), ``qp_solve_median_ms``. On the dual active set ``mean_iterations`` counts
+  active-set changes and ``max_active_bounds`` is the most bounds active in one solve; on OSQP
+  ``qp_constraints`` gives the sparse QP's rows. ``linear-mpc/task-b``'s ``baselines`` has the
+  single-precision build (``das_single_*``) and, measured in the same process on the same task
+  as the peer, TinyMPC's Python API (``tinympc_python_*``: ADMM with rho 0.1, passed Q - rho I
+  and R - rho I since it adds rho to both; its terminal weight is its own Riccati matrix, not
+  the task's 10 Q, which it cannot take; solved once at the start before its plans are read;
   ``tinympc_python_call_median_ms`` its whole call: the window sampled, the solve, the clip).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
+import functools
 import os
 import sys
 import time
@@ -154,32 +161,66 @@ def _rti_task(name: str, quick: bool = False) -> dict:
     return figures
 
 
-def _linear_task(name: str, quick: bool = False) -> dict:
+def _linear_task(name: str, quick: bool = False, qp_solver: str | None = None) -> dict:
+    """Task ``name`` flown by the linear MPC on ``qp_solver`` (default: the settings')."""
     from quadx.linearize import discretize, linearize
 
     params, reference, x0, steps = _task(name, quick)
     _, linearisation_s = _timed(lambda: discretize(linearize(params), TASKS[name].dt))
-    mpc, build_s = _timed(
-        lambda: LinearMPC(params, reference, settings=TASKS[name].linear_mpc_settings(), fallback="lqr")
-    )
+    settings = TASKS[name].linear_mpc_settings()
+    if qp_solver is not None:
+        settings = dataclasses.replace(settings, qp_solver=qp_solver)
+    mpc, build_s = _timed(lambda: LinearMPC(params, reference, settings=settings, fallback="lqr"))
     figures, records = _run(params, mpc, reference, x0, steps)
     ok = [r for r in records if r.success] or records
     figures.update(
         build_s=build_s,
+        qp_solver=settings.qp_solver,
         horizon=TASK_B.horizon,
-        qp_variables=mpc.qp.n,
-        qp_constraints=mpc.qp.m,
         linearisation_ms=linearisation_s * 1e3,
         qp_update_median_ms=_median_ms(ok, "update_s"),
         qp_solve_median_ms=_median_ms(ok, "qp_solve_s"),
         **_call_split(records),
     )
+    if settings.qp_solver == "osqp":
+        figures.update(qp_variables=mpc.qp.n, qp_constraints=mpc.qp.m)
+    else:
+        figures.update(
+            qp_variables=int(mpc.qp.input_index.size),
+            max_active_bounds=int(max(r.extra.get("active_bounds", 0) for r in records)),
+        )
+    if name == "b" and settings.qp_solver == "das":
+        single = LinearMPC(
+            params, reference, settings=dataclasses.replace(settings, qp_precision="single"), fallback="lqr"
+        )
+        single_figures, _ = _run(params, single, reference, x0, steps)
+        figures["baselines"] = {
+            "das_single_median_ms": single_figures["median_ms"],
+            "das_single_call_median_ms": single_figures["call_median_ms"],
+            "das_single_rmse_m": single_figures["rmse_m"],
+            **_tinympc_figures(mpc, params, reference, x0, steps),
+        }
     return figures
 
 
-# Per task: the RTI NMPC's and the linear MPC's per-step time and its split, RMSE.
+@functools.lru_cache(maxsize=4)
+def _default_linear_task(name: str, quick: bool = False) -> dict:
+    """:func:`_linear_task` with the default QP solver, measured once per run (two names share it)."""
+    return _linear_task(name, quick)
+
+
+def _default_linear_figures(name: str, quick: bool = False) -> dict:
+    return copy.deepcopy(_default_linear_task(name, quick))
+
+
+def _osqp_linear_task(name: str, quick: bool = False) -> dict:
+    return _linear_task(name, quick, qp_solver="osqp")
+
+
+# Per task: the RTI NMPC's and the linear MPC's (the default's, and on OSQP) per-step time and its split, RMSE.
 register_tasks("rti", _rti_task, TASKS)
-register_tasks("linear-mpc", _linear_task, TASKS)
+register_tasks("linear-mpc", _default_linear_figures, TASKS)
+register_tasks("linear-mpc-osqp", _osqp_linear_task, TASKS)
 
 
 @contextmanager
@@ -266,27 +307,5 @@ def _tinympc_figures(mpc: LinearMPC, params, reference, x0, steps) -> dict:
 
 @register("linear-mpc-das/task-b")
 def bench_linear_mpc_das_task_b(quick: bool = False) -> dict:
-    """Task B by the linear MPC on the exact dual active set: per-step time, RMSE, TinyMPC beside it."""
-    params, reference, x0, steps = _task("b", quick)
-    settings = dataclasses.replace(TASKS["b"].linear_mpc_settings(), qp_solver="das")
-    mpc, build_s = _timed(lambda: LinearMPC(params, reference, settings=settings, fallback="lqr"))
-    figures, records = _run(params, mpc, reference, x0, steps)
-    ok = [r for r in records if r.success] or records
-    single = LinearMPC(params, reference, settings=dataclasses.replace(settings, qp_precision="single"), fallback="lqr")
-    single_figures, _ = _run(params, single, reference, x0, steps)
-    figures.update(
-        build_s=build_s,
-        horizon=TASK_B.horizon,
-        qp_variables=int(mpc.qp.input_index.size),
-        qp_update_median_ms=_median_ms(ok, "update_s"),
-        qp_solve_median_ms=_median_ms(ok, "qp_solve_s"),
-        **_call_split(records),
-        max_active_bounds=int(max(r.extra.get("active_bounds", 0) for r in records)),
-        baselines={
-            "das_single_median_ms": single_figures["median_ms"],
-            "das_single_call_median_ms": single_figures["call_median_ms"],
-            "das_single_rmse_m": single_figures["rmse_m"],
-            **_tinympc_figures(mpc, params, reference, x0, steps),
-        },
-    )
-    return figures
+    """Task B by the linear MPC on the exact dual active set: ``linear-mpc/task-b``'s figures."""
+    return _default_linear_figures("b", quick)

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
                 {
                     "nmpc (IPOPT)": runs["nmpc-figure8"],
                     "rti (HPIPM)": runs["rti-figure8"],
-                    "linear mpc (OSQP)": runs["linear-mpc-figure8"],
+                    "linear mpc (dual active set)": runs["linear-mpc-figure8"],
                 },
                 title="figure-eight: NMPC, RTI and linear MPC",
             ),
@@ -63,7 +63,7 @@ def run(args: argparse.Namespace) -> int:
                 {
                     "nmpc-ipopt": runs["nmpc-figure8"],
                     "rti-hpipm": runs["rti-figure8"],
-                    "linear-mpc-osqp": runs["linear-mpc-figure8"],
+                    "linear-mpc-das": runs["linear-mpc-figure8"],
                     "lqr": runs["lqr-hover"],
                 }
             ),

@@ -1,4 +1,4 @@
-"""Linear MPC about hover on OSQP or the exact dual active set: the QP is built once.
+"""Linear MPC about hover on the exact dual active set or OSQP: the QP is built once.
 
 Prediction model: the hover linearisation of :mod:`quadx.linearize` (exact Jacobians of the one
 model), discretised by zero-order hold at the MPC's ``dt`` (``control.c2d``). With rotor inputs
@@ -35,10 +35,11 @@ holds every matrix: set up OSQP with ``(P, M_q p, A, l_0 + M_l p, u_0 + M_u p)``
 :attr:`LinearMPC.osqp_settings`, then per step compute the three affine maps, update, solve and
 read ``omega = omega_h + input_scale * z[input_index]``.
 
-With ``qp_solver="das"`` the same QP (states eliminated) is solved exactly by the dual active set
-of :mod:`quadx.qp` (generated C, compiled at construction and called through ctypes): the
-unconstrained minimiser from the finite-horizon Riccati recursion, the rotor limits by a dual
-active set; it covers input bounds only, so it does not take the tilt box.
+By default (``qp_solver="das"``) the same QP (states eliminated) is solved exactly by the dual
+active set of :mod:`quadx.qp` (generated C, compiled at construction, so a C compiler is needed,
+and called through ctypes): the unconstrained minimiser from the finite-horizon Riccati
+recursion, the rotor limits by a dual active set; it covers input bounds only, so it does not
+take the tilt box. ``qp_solver="osqp"`` solves the sparse QP above with OSQP, to its tolerances.
 
 The step around the solve (reference window, yaw, feasibility check, fallback chain, clipping,
 record) is :class:`quadx.mpc._step.MPCStep`'s, shared with the NMPC and the RTI.
@@ -86,11 +87,12 @@ class LinearMPCSettings(MPCSettings):
     input_scale : float
         Rotor-speed scale of the decision variables, rad/s: v = (omega - omega_h) / input_scale.
         1000 rad/s makes the QP well conditioned.
-    qp_solver : {"osqp", "das"}
-        ``"osqp"``: OSQP on the sparse QP (to ``eps_abs``/``eps_rel``; the tilt box allowed).
-        ``"das"``: the exact dual active-set solver of :mod:`quadx.qp` (generated C compiled at
-        construction; the rotor limits hold exactly; input bounds only, so ``tilt_max_deg``
-        must be ``None``). The OSQP fields below do not apply to it, except ``warm_start``.
+    qp_solver : {"das", "osqp"}
+        ``"das"`` (the default): the exact dual active-set solver of :mod:`quadx.qp` (generated
+        C compiled at construction, which needs a C compiler; the rotor limits hold exactly;
+        input bounds only, so ``tilt_max_deg`` must be ``None``). The OSQP fields below do not
+        apply to it, except ``warm_start``. ``"osqp"``: OSQP on the sparse QP (to
+        ``eps_abs``/``eps_rel``; the tilt box allowed).
     qp_precision : {"double", "single"}
         The real type of the ``"das"`` build (``"single"`` is what the microcontroller runs).
     eps_abs, eps_rel : float
@@ -121,7 +123,7 @@ class LinearMPCSettings(MPCSettings):
     """
 
     input_scale: float = 1000.0
-    qp_solver: Literal["osqp", "das"] = "osqp"
+    qp_solver: Literal["osqp", "das"] = "das"
     qp_precision: Literal["double", "single"] = "double"
     eps_abs: float = 1e-3
     eps_rel: float = 1e-3
@@ -358,7 +360,7 @@ def linear_mpc_problem(params: QuadParams, settings: LinearMPCSettings, qp: Line
 
 
 class LinearMPC(MPCStep):
-    """Linear MPC about hover on OSQP or the exact dual active set.
+    """Linear MPC about hover on the exact dual active set or OSQP.
 
     A :class:`quadx.sim.Controller`.
 
@@ -368,7 +370,8 @@ class LinearMPC(MPCStep):
         As :class:`quadx.mpc.NMPC` (the terminal weight also defaults to the discrete LQR
         Riccati matrix, the DARE solution).
     settings : LinearMPCSettings, optional
-        Horizon, weights, OSQP settings; default task B's problem with the DARE terminal cost.
+        Horizon, weights, QP solver and its settings; default task B's problem with the DARE
+        terminal cost, solved by the dual active set.
 
     Attributes
     ----------
@@ -379,15 +382,16 @@ class LinearMPC(MPCStep):
     solver : osqp.OSQP or quadx.qp.DualActiveSetSolver
         The solver, set up once.
     last_step : StepRecord
-        Of the latest call: OSQP status, success, iterations, ``solve_s`` (vector update and
-        solve, s), fallback; ``extra`` has ``update_s``, ``qp_solve_s`` and ``call_s`` (s).
+        Of the latest call: the QP solver's status, success, iterations (the dual active set's
+        active-set changes, or OSQP's iterations), ``solve_s`` (vector update and solve, s),
+        fallback; ``extra`` has ``update_s``, ``qp_solve_s`` and ``call_s`` (s).
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
 
     Examples
     --------
     With the DARE terminal weight (the default) and no active limit, the first move is the
-    discrete LQR's, to OSQP's tolerance:
+    discrete LQR's (the default QP solver, the dual active set, is exact):
 
     >>> import numpy as np
     >>> from quadx.linearize import design_lqr
