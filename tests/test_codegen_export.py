@@ -7,7 +7,9 @@ Generated model functions go through ``casadi.external`` and the typed wrappers 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import json
+import math
 import shutil
 import subprocess
 
@@ -16,7 +18,7 @@ import numpy as np
 import pytest
 
 from quadx.cli import main
-from quadx.codegen import build, find_compiler, generate, lqr_function, verify
+from quadx.codegen import build, find_compiler, generate, linear_mpc_settings, lqr_function, verify
 from quadx.codegen._verify import run_demo
 from quadx.errors import ParameterError
 from quadx.linearize import LQRController, design_lqr
@@ -24,6 +26,9 @@ from quadx.sim import plant_step, run_closed_loop
 from quadx.tasks import TASK_B
 
 pytestmark = pytest.mark.skipif(find_compiler() is None, reason="needs a C compiler")
+
+#: The export's linear MPC on OSQP (the code path kept beside the default, the dual active set).
+OSQP = dataclasses.replace(linear_mpc_settings(), qp_solver="osqp")
 
 
 @pytest.fixture(scope="module")
@@ -35,9 +40,16 @@ def exported(tmp_path_factory, crazyflie):
 def test_files_and_readable_header(exported):
     exp, _ = exported
     names = {f.name for f in exp.files}
-    for name in ("quadx.h", "quadx.c", "main.c", "Makefile", "quadx_model_gen.c", "quadx_nmpc_gen.c"):
+    for name in ("quadx.h", "quadx.c", "main.c", "Makefile", "quadx_model_gen.c", "quadx_nmpc_gen.c", "quadx_qp.c"):
         assert name in names
+    # the linear MPC on its default QP solver: quadx.qp's dual active set, no OSQP and no QP-vector maps
+    assert exp.linear_mpc.settings.qp_solver == "das" and exp.linear_mpc.settings.qp_precision == "double"
+    assert not exp.osqp_files and not (exp.out_dir / "osqp").exists() and "linear_mpc" not in exp.sources
+    assert exp.linear_mpc_solver.startswith("dual active set") and "double precision" in exp.linear_mpc_solver
     header = (exp.out_dir / "quadx.h").read_text()
+    assert '#include "quadx_qp.h"' in header and "#define QUADX_LINEAR_MPC_N 20" in header
+    assert "typedef double quadx_real;" in (exp.out_dir / "quadx_qp.h").read_text()
+    assert "quadx_qp_solve(&quadx_lmpc_work, x, x_ref, 1, " in (exp.out_dir / "quadx.c").read_text()  # warm
     assert "#define QUADX_NX 12" in header and "#define QUADX_NMPC_N 20" in header
     assert header.count("typedef double quadx_real;") == 1
     assert "int quadx_rk4_step(const quadx_real x[12], const quadx_real u[4], quadx_real x_next[12]);" in header
@@ -120,6 +132,40 @@ def test_verify_meets_the_bars(exported):
     assert ver.closed_loop["nmpc"]["rmse_m"] < 0.08  # the figure-eight is tracked
 
 
+def test_host_linear_mpc_on_the_dual_active_set_is_its_python_twin(exported, crazyflie):
+    """The default export's linear MPC: quadx_qp.c in double against the das LinearMPC it was
+    generated from, command by command along task B's closed loop and the C loop against the
+    Python loop, to the bar of the chip's double-precision build (1e-12 m; measured 0: the same C,
+    -O2 here and -O3 in Python, no FMA contraction either way)."""
+    exp, built = exported
+    ver = verify(exp, built, samples=2)
+    assert ver.controllers["linear-mpc"] <= 1e-12 * crazyflie.omega_max
+    loop = ver.closed_loop["linear-mpc"]
+    assert loop["steps"] == 200 and loop["max_position_diff_m"] <= 1e-12 and loop["max_state_diff"] <= 1e-12
+    assert "linear_mpc_vectors" not in ver.functions  # no CasADi-generated QP vectors on this path
+    # and the twin is the default linear MPC: task B's exact-QP RMSE (0.08091526 m over steps 1..200,
+    # tests/test_golden_rmse.py; ``metrics["rmse_m"]`` averages over steps 0..200)
+    assert loop["rmse_m"] == pytest.approx(0.08091526 * math.sqrt(200 / 201), abs=1e-7)
+    assert not loop["python_diverged"]
+
+
+def test_host_linear_mpc_on_osqp_is_kept_and_verified(tmp_path, crazyflie):
+    """``qp_solver="osqp"``: OSQP's embedded solver and the CasADi QP vectors, verified as before."""
+    exp = generate(tmp_path, crazyflie, what=("linear-mpc", "example"), linear_mpc_settings=OSQP)
+    assert exp.linear_mpc.settings.qp_solver == "osqp" and (tmp_path / "osqp").is_dir() and not exp.qp_files
+    assert (
+        "quadx_linear_mpc_gen.c" in {f.name for f in exp.files}
+        and "osqp_update_data_vec" in (tmp_path / "quadx.c").read_text()
+    )
+    assert exp.linear_mpc_solver == "OSQP embedded (OSQP codegen)"
+    built = build(exp)
+    assert built.project_warnings == 0, built.warnings
+    ver = verify(exp, built, samples=10)
+    assert ver.functions["linear_mpc_vectors"] <= 1e-12
+    assert ver.controllers["linear-mpc"] <= 1e-9 and ver.closed_loop["linear-mpc"]["max_position_diff_m"] <= 1e-6
+    assert ver.verified
+
+
 @pytest.mark.parametrize("controller", ["nmpc", "rti"])
 def test_c_mpc_loop_tracks_and_stays_in_limits(exported, crazyflie, controller):
     _, built = exported
@@ -176,10 +222,13 @@ def test_lqr_function_equals_controller_with_yaw_and_cap(crazyflie):
         np.testing.assert_array_equal(np.asarray(fun(x, x_ref)).ravel(), ctrl(0.0, x))
 
 
-def test_makefile_builds_and_flies(tmp_path, crazyflie):
+@pytest.mark.parametrize("qp_solver", ["das", "osqp"])
+def test_makefile_builds_and_flies(tmp_path, crazyflie, qp_solver):
     if shutil.which("make") is None:
         pytest.skip("needs make")
-    exp = generate(tmp_path, crazyflie, what=("linear-mpc", "example"))
+    settings = dataclasses.replace(linear_mpc_settings(), qp_solver=qp_solver)
+    exp = generate(tmp_path, crazyflie, what=("linear-mpc", "example"), linear_mpc_settings=settings)
+    assert exp.linear_mpc.settings.qp_solver == qp_solver
     assert exp.nmpc is None and "#define QUADX_HAS_NMPC 0" in (tmp_path / "quadx.h").read_text()
     proc = subprocess.run(["make", "-j2", "-C", str(tmp_path)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
@@ -195,13 +244,15 @@ def test_makefile_builds_and_flies(tmp_path, crazyflie):
 
 
 def test_regenerate_removes_stale_outputs(tmp_path, crazyflie):
-    generate(tmp_path, crazyflie, what=("lqr", "linear-mpc"))
+    generate(tmp_path, crazyflie, what=("lqr", "linear-mpc"), linear_mpc_settings=OSQP)
     assert (tmp_path / "osqp").is_dir()
+    generate(tmp_path, crazyflie, what=("lqr", "linear-mpc"))  # the default: the dual active set
+    assert not (tmp_path / "osqp").exists() and (tmp_path / "quadx_qp.c").is_file()
     (tmp_path / "build").mkdir()
     (tmp_path / "build" / "libquadx_model.so").write_bytes(b"stale")
     exp = generate(tmp_path, crazyflie, what=("model",))
     assert not (tmp_path / "build").exists()
-    assert not (tmp_path / "quadx_lqr_gen.c").exists()
+    assert not (tmp_path / "quadx_lqr_gen.c").exists() and not (tmp_path / "quadx_qp.c").exists()
     assert {f.name for f in exp.files} == {p.name for p in tmp_path.iterdir()}
     assert not (tmp_path / "osqp").exists()
 
@@ -215,6 +266,12 @@ def test_bad_arguments(tmp_path, crazyflie):
         generate(tmp_path, crazyflie, dt=0.0)
     with pytest.raises(ParameterError, match=r"seed model \(12 states\) only.*params.seed\(\)"):
         generate(tmp_path, crazyflie.full(), what=("model",))
+    with pytest.raises(ParameterError, match="linear_mpc_settings must be a LinearMPCSettings, got dict"):
+        generate(tmp_path, crazyflie, what=("linear-mpc",), linear_mpc_settings={"qp_solver": "osqp"})
+    with pytest.raises(ParameterError, match=r"linear_mpc_settings.dt = 0.02 s differs from the export's dt = 0.05 s"):
+        generate(tmp_path, crazyflie, what=("linear-mpc",), linear_mpc_settings=linear_mpc_settings(0.02))
+    with pytest.raises(ParameterError, match=r"stm32f405 target's linear MPC is the dual active set.*'osqp'"):
+        generate(tmp_path, crazyflie, what=("linear-mpc",), target="stm32f405", linear_mpc_settings=OSQP)
     assert not list(tmp_path.iterdir())  # refused before writing anything
     generate(tmp_path, crazyflie.full().seed(), what=("model",))  # the same vehicle's seed model
 
@@ -226,8 +283,12 @@ def test_cli_json(tmp_path, capsys):
     assert report["compiled"] is False and report["parts"] == ["model"]
     for key in ("verified", "max_rel_error_functions", "max_abs_error_controllers", "closed_loop_max_position_diff_m"):
         assert report[key] is None, key  # not verified: no figure rather than a made-up one
-    assert report["nmpc_solver"] is None and report["out_dir"] == str(out)
+    assert report["nmpc_solver"] is None and report["linear_mpc_solver"] is None and report["out_dir"] == str(out)
     assert sorted(report["files"]) == sorted(str(p) for p in out.iterdir() if p.is_file())
+    assert main(["codegen", "--out", str(out), "--what", "linear-mpc", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["linear_mpc_solver"] == "dual active set (quadx.qp, generated C99, double precision, static memory)"
+    assert {str(out / "quadx_qp.c"), str(out / "quadx_qp.h")} <= set(report["files"])
 
 
 def test_rebuild_in_same_process_never_loads_the_stale_library(tmp_path, crazyflie, hummingbird):
@@ -313,3 +374,20 @@ def test_codegen_step_twin_follows_the_c_state_machine():
     lax(0.0, np.r_[good[:7], 0.0, good[8:]])
     assert lax.last_step.success and lax.last_step.extra == {}
     assert "isfinite(c->w_next" not in step_c(lax.step)[1] and "defect <=" not in step_c(lax.step)[1]
+
+
+def test_mpc_step_benchmark_times_the_default_linear_mpc():
+    """``codegen/mpc-step``'s ``linear_mpc`` is the export's default, the dual active set in C,
+    beside its Python twin on the same solver (whose flight is the default linear MPC's)."""
+    from quadx.bench import run_benchmarks
+    from quadx.mpc import LinearMPC
+
+    (res,) = run_benchmarks(["codegen/mpc-step"], quick=True)["results"]
+    lmpc = res["linear_mpc"]
+    assert lmpc["solver"].startswith("dual active set") and lmpc["failures"] == 0
+    assert lmpc["us_per_call"] > 0 and lmpc["python_driven_das_median_us"] > 0
+    assert "python_driven_osqp_median_us" not in lmpc
+    params, ref = TASK_B.params(), TASK_B.reference()
+    twin = LinearMPC(params, ref, settings=linear_mpc_settings(), fallback=None)
+    flown = run_closed_loop(params, twin, TASK_B.x0(), 40 * TASK_B.dt, TASK_B.dt, reference=ref)
+    assert lmpc["rmse_m"] == pytest.approx(flown.metrics["rmse_m"], rel=0, abs=1e-12)

@@ -15,8 +15,8 @@ def add_parser(sub) -> None:
         "codegen",
         help="export the model, the LQR law and the MPCs as C",
         description="Write C for the model's Functions, the LQR law, an NMPC step (SQP with qrqp, no "
-        "Python or solver library needed), the RTI NMPC (HPIPM linked) and the linear MPC (OSQP's "
-        "embedded solver), with a readable quadx.h, an example closed loop (main.c) and a Makefile. "
+        "Python or solver library needed), the RTI NMPC (HPIPM linked) and the linear MPC (quadx.qp's "
+        "dual active set), with a readable quadx.h, an example closed loop (main.c) and a Makefile. "
         "--compile builds it, --verify compares it with Python. --target stm32f405 writes the model, "
         "the LQR law and the linear MPC (quadx.qp's solver) in single precision with a bare-metal build "
         "for the Crazyflie's STM32F405 (mcu/), --compile builds its images, --verify runs them in QEMU "
@@ -62,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
         "closed_loop_max_position_diff_m": None,
         "nmpc_solver": "sqpmethod + qrqp (CasADi-generated, self-contained)" if exp.nmpc is not None else None,
         "rti_solver": "Gauss-Newton RTI + HPIPM (CasADi-generated, links libhpipm)" if exp.rti is not None else None,
-        "linear_mpc_solver": "OSQP embedded (OSQP codegen)" if exp.linear_mpc is not None else None,
+        "linear_mpc_solver": exp.linear_mpc_solver,
     }
     code = 0
     if args.compile or args.verify:

@@ -16,7 +16,8 @@ NMPC step is SQP (CasADi ``sqpmethod``) with the ``qrqp`` QP solver, generated a
 self-contained C (see :mod:`quadx.codegen._nmpc_c` and ``docs/codegen.md`` for why); the RTI
 NMPC is CasADi-generated C linked against HPIPM (with a fix for CasADi 3.8's uninitialised HPIPM
 options, :func:`patch_hpipm_source`, applied on the CasADi version it was checked against); the
-linear MPC is OSQP's own generated embedded solver.
+linear MPC is :mod:`quadx.qp`'s generated dual active set (its default QP solver; the same C on
+both targets), or with ``qp_solver="osqp"`` OSQP's own generated embedded solver.
 
 Targets: ``host`` (the system compiler, double precision by default) and ``stm32f405`` (the
 Crazyflie's Cortex-M4F, single precision by default; :mod:`quadx.codegen._mcu`):
@@ -33,8 +34,8 @@ What it ignores: single precision covers the model, the LQR law and, on the chip
 MPC (on :mod:`quadx.qp`'s dual active set) and the RTI NMPC (rotor bounds only, no tilt box);
 the NMPC is double precision, host only;
 the LQR export covers
-rotor-speed designs (not the wrench form); one linear MPC per program (OSQP's workspace is
-global).
+rotor-speed designs (not the wrench form); one linear MPC per program (its solver's memory,
+the dual active set's work or OSQP's workspace, is static).
 """
 
 from quadx.codegen._build import BUILD_FLAGS, BuildResult, build

@@ -20,9 +20,13 @@ Files (``what`` selects the parts; ``model`` is always written, everything needs
 ``main.c``, ``bench.c``, ``Makefile``
     The closed loop on the figure-eight (plant = generated RK4), printing CSV; the timing loops
     of ``quadx bench``; the build.
-``quadx_qp.c/.h``, ``quadx_lq.c/.h`` (target ``stm32f405``)
-    :mod:`quadx.qp`'s generated solvers: the linear MPC's dual active set, the RTI's Riccati
-    active set (with CasADi's ``quadx_rti_gen.c``, the interval Jacobians).
+``quadx_qp.c/.h``
+    :mod:`quadx.qp`'s generated dual active set of the linear MPC (its default QP solver, on
+    both targets; ``qp_solver="osqp"`` on the host writes OSQP's embedded solver into ``osqp/``
+    instead, with CasADi's ``quadx_linear_mpc_gen.c``, the QP vectors).
+``quadx_lq.c/.h`` (target ``stm32f405``)
+    :mod:`quadx.qp`'s Riccati active set of the RTI (with CasADi's ``quadx_rti_gen.c``, the
+    interval Jacobians).
 ``mcu/`` (target ``stm32f405``)
     The bare-metal build for the STM32F405 (:mod:`quadx.codegen._mcu`): startup code, linker
     scripts, the instruction counter, the example closed loop timed on the chip, its Makefile.
@@ -40,13 +44,8 @@ import casadi as ca
 import numpy as np
 
 from quadx.codegen._functions import PREFIX, ExportedFunction, model_functions, signal_doc
-from quadx.codegen._linear_mpc_c import (
-    linear_mpc_c,
-    linear_mpc_controller,
-    linear_mpc_functions,
-    linear_mpc_settings,
-    write_osqp,
-)
+from quadx.codegen._linear_mpc_c import linear_mpc_c, linear_mpc_controller, linear_mpc_functions, write_osqp
+from quadx.codegen._linear_mpc_c import linear_mpc_settings as task_linear_mpc_settings
 from quadx.codegen._lqr_c import lqr_function
 from quadx.codegen._mcu import DEFAULT_PRECISION, MCU_PARTS, SINGLE_PARTS, TARGETS, linear_mpc_qp_c, write_mcu
 from quadx.codegen._nmpc_c import NMPCStep, build_nmpc_step
@@ -64,9 +63,10 @@ from quadx.codegen._step import step_c
 from quadx.codegen._templates import c_array, fill_template, read_template
 from quadx.errors import ParameterError
 from quadx.linearize import LQRController, design_lqr
-from quadx.mpc import LinearMPC, RTISettings
+from quadx.mpc import LinearMPC, LinearMPCSettings, RTISettings, linear_mpc_problem
 from quadx.names import NP, NU, NX, PARAM_NAMES
 from quadx.params import QuadParams
+from quadx.qp import generate_c
 from quadx.tasks import TASK_B
 
 __all__ = ["PARTS", "Export", "generate"]
@@ -108,12 +108,14 @@ class Export:
         The RTI of target ``stm32f405`` (``quadx_rti_step`` on :mod:`quadx.qp`'s Riccati active
         set, ``quadx_lq.c`` in :attr:`qp_files`; no HPIPM).
     linear_mpc : LinearMPC or None
-        The Python twin of ``quadx_linear_mpc_step`` (OSQP generated its solver into ``osqp/``).
+        The Python twin of ``quadx_linear_mpc_step``: on the dual active set in double
+        precision (the C is ``quadx_qp.c``), or with ``qp_solver="osqp"`` on OSQP (which
+        generated its solver into ``osqp/``).
     osqp_files : list of pathlib.Path
-        OSQP's generated solver (sources, headers, workspace).
+        OSQP's generated solver (sources, headers, workspace; ``qp_solver="osqp"`` only).
     qp_files : list of pathlib.Path
-        :mod:`quadx.qp`'s generated solver of the linear MPC (``quadx_qp.h``, ``quadx_qp.c``;
-        target ``stm32f405``, in place of OSQP's).
+        :mod:`quadx.qp`'s generated solvers: the linear MPC's dual active set (``quadx_qp.h``,
+        ``quadx_qp.c``) and on ``stm32f405`` the RTI's (``quadx_lq.h``, ``quadx_lq.c``).
     files : list of pathlib.Path
         Every file written.
     sources : dict
@@ -145,6 +147,15 @@ class Export:
     target: str = "host"
     precision: str = "double"
 
+    @property
+    def linear_mpc_solver(self) -> str | None:
+        """What solves the C linear MPC's QP, in words; None without the linear MPC."""
+        if self.linear_mpc is None:
+            return None
+        if self.linear_mpc.settings.qp_solver == "das":
+            return f"dual active set (quadx.qp, generated C99, {self.precision} precision, static memory)"
+        return "OSQP embedded (OSQP codegen)"
+
     def casadi_functions(self) -> dict[str, ca.Function]:
         """The symbolic Functions of each part's generated file.
 
@@ -159,7 +170,7 @@ class Export:
             out["rti"] = [self.rti.function]
         if self.rti_mcu is not None:
             out["rti"] = [self.rti_mcu.interval]
-        if self.linear_mpc is not None and self.target != "stm32f405":
+        if self.linear_mpc is not None and self.linear_mpc.settings.qp_solver == "osqp":
             out["linear_mpc"] = linear_mpc_functions(self.linear_mpc)
         return out
 
@@ -234,9 +245,10 @@ def _part_c(exp: Export) -> list[tuple[str, str]]:
     parts = [step_c(step) for step in (exp.nmpc, exp.rti) if step is not None]
     if exp.rti_mcu is not None:
         parts.append(rti_mcu_c(exp.rti_mcu, exp.precision))
-    if exp.linear_mpc is not None:
-        on_qp = exp.target == "stm32f405"
-        parts.append(linear_mpc_qp_c(exp.linear_mpc.settings.N) if on_qp else linear_mpc_c(exp.linear_mpc))
+    mpc = exp.linear_mpc
+    if mpc is not None:
+        on_qp = mpc.settings.qp_solver == "das"
+        parts.append(linear_mpc_qp_c(mpc.settings.N, mpc.settings.warm_start) if on_qp else linear_mpc_c(mpc))
     return parts
 
 
@@ -347,6 +359,36 @@ def _prepare(out_dir) -> Path:
     return out
 
 
+def _linear_mpc_settings(settings: LinearMPCSettings | None, dt: float, target: str) -> LinearMPCSettings:
+    """The export's linear MPC settings: ``settings`` checked against the export, or task B's at ``dt``."""
+    settings = task_linear_mpc_settings(dt) if settings is None else settings
+    if not isinstance(settings, LinearMPCSettings):
+        raise ParameterError(f"linear_mpc_settings must be a LinearMPCSettings, got {type(settings).__name__}")
+    if not math.isclose(settings.dt, dt, rel_tol=1e-12):
+        raise ParameterError(f"linear_mpc_settings.dt = {settings.dt!r} s differs from the export's dt = {dt!r} s")
+    if target == "stm32f405" and settings.qp_solver != "das":
+        raise ParameterError(
+            "the stm32f405 target's linear MPC is the dual active set: linear_mpc_settings.qp_solver must be "
+            f"'das', got {settings.qp_solver!r}"
+        )
+    return settings
+
+
+def _linear_mpc_part(exp: Export, settings: LinearMPCSettings) -> None:
+    """Write the linear MPC's solver into ``exp`` and set its twin: the dual active set or OSQP."""
+    if settings.qp_solver == "das":
+        settings = replace(settings, qp_precision="double")
+        exp.linear_mpc = linear_mpc_controller(exp.params, settings)  # the twin: the same solver in double
+        source = generate_c(linear_mpc_problem(exp.params, settings, exp.linear_mpc.qp), precision=exp.precision)
+        qp_files = list(source.write(exp.out_dir))
+        exp.qp_files += qp_files
+        exp.files += qp_files
+    else:
+        exp.linear_mpc = linear_mpc_controller(exp.params, settings)
+        exp.osqp_files = write_osqp(exp.linear_mpc, exp.out_dir / "osqp")
+        exp.files += exp.osqp_files
+
+
 def generate(
     out_dir,
     params: QuadParams | None = None,
@@ -354,6 +396,7 @@ def generate(
     what: tuple[str, ...] | list[str] | None = None,
     dt: float = 0.05,
     nmpc_settings=None,
+    linear_mpc_settings: LinearMPCSettings | None = None,
     lqr=None,
     label: str = "",
     target: str = "host",
@@ -376,6 +419,11 @@ def generate(
         Step length of the Euler and RK4 steps and sample time of the example loop, s.
     nmpc_settings : NMPCSettings, optional
         The NMPC's problem (default benchmark task B's, with ``dt``).
+    linear_mpc_settings : LinearMPCSettings, optional
+        The linear MPC's problem and QP solver (default benchmark task B's at ``dt``, on the
+        default solver, the dual active set: :mod:`quadx.qp`'s C, ``quadx_qp.c``, in the
+        export's precision). ``qp_solver="osqp"`` exports OSQP's embedded solver instead (host
+        only). Its ``dt`` must be ``dt``.
     lqr : LQRController, optional
         The LQR law to export (default :func:`quadx.linearize.design_lqr`'s defaults, discrete at ``dt``).
     label : str
@@ -398,7 +446,8 @@ def generate(
     ------
     ParameterError
         Missing ``out_dir``, unknown part or target, a part the target or precision does not
-        have, bad ``dt``, params with physical terms on (the export is of the seed model).
+        have, bad ``dt``, params with physical terms on (the export is of the seed model),
+        linear MPC settings of another ``dt`` or (``stm32f405``) on OSQP.
     """
 
     params = QuadParams.preset("crazyflie") if params is None else params
@@ -433,6 +482,8 @@ def generate(
     if "rti" in parts and hpipm is None and target == "host":
         raise ParameterError("the rti part links HPIPM and BLASFEO, not found in the CasADi package")
     parts = tuple(p for p in PARTS if p in parts or p == "model")
+    if "linear-mpc" in parts:
+        linear_mpc_settings = _linear_mpc_settings(linear_mpc_settings, dt, target)
     out = _prepare(out_dir)
     functions = [*model_functions(params, dt), reference_function()]
     exp = Export(
@@ -460,20 +511,8 @@ def generate(
         exp.files += lq_files
     elif "rti" in parts:
         exp.rti = build_rti_step(params, TASK_B.nmpc_settings(dt) if nmpc_settings is None else nmpc_settings)
-    if "linear-mpc" in parts and target == "stm32f405":
-        from quadx.mpc import linear_mpc_problem
-        from quadx.qp import generate_c
-
-        settings = replace(linear_mpc_settings(dt), qp_solver="das", qp_precision="double")
-        exp.linear_mpc = linear_mpc_controller(params, settings)  # the twin: the same solver in double
-        source = generate_c(linear_mpc_problem(params, settings, exp.linear_mpc.qp), precision=precision)
-        qp_files = list(source.write(out))
-        exp.qp_files += qp_files
-        exp.files += qp_files
-    elif "linear-mpc" in parts:
-        exp.linear_mpc = linear_mpc_controller(params, linear_mpc_settings(dt))
-        exp.osqp_files = write_osqp(exp.linear_mpc, out / "osqp")
-        exp.files += exp.osqp_files
+    if "linear-mpc" in parts:
+        _linear_mpc_part(exp, linear_mpc_settings)
     files = exp.files
     for part, funs in exp.casadi_functions().items():
         exp.sources[part] = _generate_casadi(out, f"quadx_{part}_gen", funs, files, precision)

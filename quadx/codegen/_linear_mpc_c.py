@@ -1,4 +1,9 @@
-"""The linear MPC in C through OSQP's own code generation (embedded OSQP, no library needed).
+"""The linear MPC's export settings and twin, and its C through OSQP's own code generation.
+
+The export's linear MPC is benchmark task B's (:func:`linear_mpc_settings`), on the default QP
+solver, :mod:`quadx.qp`'s dual active set, whose C (``quadx_qp.c``, with the step of
+:func:`quadx.codegen._mcu.linear_mpc_qp_c`) serves both targets. With ``qp_solver="osqp"`` the
+host export is embedded OSQP instead (no library needed), as follows.
 
 The controller is :class:`quadx.mpc.LinearMPC` (sparse QP about hover, built once). OSQP writes
 its solver with the QP's data and settings as C (``solver.codegen``, ``parameters="matrices"`` so
@@ -55,7 +60,8 @@ _NOT_NEEDED = ("bindings.cpp", "setup.py", "CMakeLists.txt", "Makefile", "emosqp
 def linear_mpc_settings(dt: float = 0.05) -> LinearMPCSettings:
     """Task B's linear MPC settings for the C export.
 
-    Weights Q, R = 1e-6 I, Q_e = 10 Q, N = 20, deterministic rho adaptation.
+    Weights Q, R = 1e-6 I, Q_e = 10 Q, N = 20, the default QP solver (the dual active set);
+    deterministic rho adaptation for ``qp_solver="osqp"``.
 
     Parameters
     ----------
@@ -76,8 +82,8 @@ def linear_mpc_controller(params: QuadParams, settings: LinearMPCSettings | None
     params : QuadParams
         The vehicle.
     settings : LinearMPCSettings, optional
-        Default :func:`linear_mpc_settings`; ``adaptive_rho_interval`` is forced to a fixed
-        interval if it is 0 (see the module docstring).
+        Default :func:`linear_mpc_settings`; OSQP's ``adaptive_rho_interval`` is forced to a
+        fixed interval if it is 0 (see the module docstring).
     reference : callable, optional
         ``reference(t) -> x_ref`` (12,).
     """

@@ -195,7 +195,7 @@ def _write_tinympc(folder: Path, problem: MPCProblem) -> list[Path]:
 
 def _write_osqp(exp: Export, folder: Path) -> list[Path]:
     """OSQP's embedded solver (single precision, vectors mode) of the linear MPC into ``folder``."""
-    settings = replace(linear_mpc_settings(exp.dt), adaptive_rho=False)  # mode 1 cannot refactor
+    settings = replace(linear_mpc_settings(exp.dt), qp_solver="osqp", adaptive_rho=False)  # mode 1 cannot refactor
     mpc = linear_mpc_controller(exp.params, settings)
     files = write_osqp(mpc, folder, parameters="vectors", use_float=True)
     _generate_casadi(folder, "quadx_linear_mpc_gen", linear_mpc_functions(mpc), files, "single")

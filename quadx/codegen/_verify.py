@@ -8,9 +8,11 @@ Three comparisons, each with its bar (:data:`BAR_FUNCTIONS`, :data:`BAR_CONTROLL
   of ``quadx.c`` through ``ctypes`` against the same;
 * the C LQR law against :class:`quadx.linearize.LQRController`, each generated step (NMPC, RTI)
   against the same step Function evaluated by CasADi from Python on the inputs its Python twin
-  (:class:`quadx.codegen.CodegenStep`) passed in closed loop, and the C linear MPC
-  (OSQP's embedded solver, through ``ctypes``) against :class:`quadx.mpc.LinearMPC` along the
-  same sequence of states (its warm start carries over) (rad/s, <= 1e-9);
+  (:class:`quadx.codegen.CodegenStep`) passed in closed loop, and the C linear MPC (through
+  ``ctypes``: :mod:`quadx.qp`'s dual active set, or OSQP's embedded solver) against its twin
+  :class:`quadx.mpc.LinearMPC` on the same QP solver along the same sequence of states (its
+  warm start carries over) (rad/s, <= 1e-9); with OSQP also the generated QP-vector maps
+  against :meth:`quadx.mpc.LinearMPCQP.vectors` (relative error, <= 1e-12);
 * the C closed loop (``quadx_demo``, plant = generated RK4) against
   :func:`quadx.sim.run_closed_loop` with the Python twins (max position difference, m, <= 1e-6).
 """
@@ -337,7 +339,7 @@ def verify(
     rng = np.random.default_rng(seed)
     out = Verification()
     out.functions = _check_functions(exp, built, rng, samples)
-    if exp.linear_mpc is not None:
+    if "linear_mpc" in built.libraries:  # OSQP's export: the QP vectors are CasADi-generated
         out.functions["linear_mpc_vectors"] = _check_linear_mpc_vectors(exp, built, rng, samples)
     if exp.lqr_function is not None:
         out.controllers["lqr"] = _check_lqr(exp, built, rng, samples)

@@ -10,7 +10,8 @@ CFLAGS ?= -O2 -ffp-contract=off -fno-math-errno
 WARNINGS = -Wall -Wextra
 GEN_WARNINGS = -Wall -Wextra -Wno-unused-parameter
 GEN_OBJS = @GEN_OBJS@
-# OSQP's generated embedded solver (the linear MPC), when exported.
+# The linear MPC's QP solver, when exported: quadx.qp's dual active set (quadx_qp.c, no include
+# flags) or OSQP's generated embedded solver (osqp/).
 OSQP_INC = @OSQP_INC@
 OSQP_OBJS = @OSQP_OBJS@
 OBJS = build/quadx.o $(GEN_OBJS) $(OSQP_OBJS)

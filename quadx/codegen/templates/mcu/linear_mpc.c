@@ -8,7 +8,7 @@ int quadx_linear_mpc_reset(void) {
 }
 
 int quadx_linear_mpc_step(const quadx_real x[12], const quadx_real x_ref[], quadx_real u[4]) {
-    int status = quadx_qp_solve(&quadx_lmpc_work, x, x_ref, 1, quadx_lmpc_plan, NULL), i;
+    int status = quadx_qp_solve(&quadx_lmpc_work, x, x_ref, @WARM@, quadx_lmpc_plan, NULL), i;
     if (status != QUADX_QP_SOLVED) return status;
     for (i = 0; i < 4; ++i) u[i] = quadx_lmpc_plan[i];
     return 0;

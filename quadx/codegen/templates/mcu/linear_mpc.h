@@ -5,8 +5,8 @@
 #define QUADX_LINEAR_MPC_STATIC_BYTES (sizeof(quadx_qp_work) + sizeof(quadx_real) * QUADX_QP_NV)
 
 /* quadx_linear_mpc_step: one linear-MPC step, the QP solved exactly by the project's dual active
- * set (quadx_qp.c, quadx.qp; constants compiled in, memory static), warm-started from the
- * previous step's active set; the same QP as quadx.mpc.LinearMPC with qp_solver="das".
+ * set (quadx_qp.c, quadx.qp; constants compiled in, memory static), @WARM_TEXT@;
+ * the same QP as quadx.mpc.LinearMPC with qp_solver="das" (its default).
  *   in  x      [12] measured state
  *   in  x_ref  [12 x (QUADX_LINEAR_MPC_N + 1)] reference states at t + j QUADX_DT, one after the other
  *   out u      [4] rotor speeds (rad/s), within [QUADX_OMEGA_MIN, QUADX_OMEGA_MAX]
