@@ -149,7 +149,10 @@ class Export:
 
     @property
     def linear_mpc_solver(self) -> str | None:
-        """What solves the C linear MPC's QP, in words; None without the linear MPC."""
+        """What solves the C linear MPC's QP, in words.
+
+        None without the linear MPC.
+        """
         if self.linear_mpc is None:
             return None
         if self.linear_mpc.settings.qp_solver == "das":
