@@ -1,8 +1,9 @@
 """The fast-MPC entries of ``quadx simulate``'s controller table (registered in :mod:`quadx.cli._simulate`).
 
 ``rti``: :class:`quadx.mpc.RTI` (one Gauss-Newton SQP step per sample, HPIPM) and
-``linear-mpc``: :class:`quadx.mpc.LinearMPC` (OSQP on the hover linearisation), both at the run's
-sample time ``--dt`` with ``--horizon`` intervals (default 20) and the LQR Riccati terminal cost.
+``linear-mpc``: :class:`quadx.mpc.LinearMPC` (the hover linearisation, its QP solved exactly by
+the dual active set), both at the run's sample time ``--dt`` with ``--horizon`` intervals
+(default 20) and the LQR Riccati terminal cost.
 """
 
 from __future__ import annotations
