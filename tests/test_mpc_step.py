@@ -39,13 +39,17 @@ def _rti(params, reference):
 
 
 def _linear(params, reference):
+    """The linear MPC on its default QP solver, the exact dual active set."""
+    return LinearMPC(params, reference, settings=LinearMPCSettings(N=N, Q=Q, R=1e-6, Q_e=10 * Q), fallback=None)
+
+
+def _linear_osqp(params, reference):
     tight = {"eps_abs": 1e-10, "eps_rel": 1e-10, "polishing": True, "max_iter": 100000}
-    return LinearMPC(
-        params, reference, settings=LinearMPCSettings(N=N, Q=Q, R=1e-6, Q_e=10 * Q, **tight), fallback=None
-    )
+    settings = LinearMPCSettings(N=N, Q=Q, R=1e-6, Q_e=10 * Q, qp_solver="osqp", **tight)
+    return LinearMPC(params, reference, settings=settings, fallback=None)
 
 
-CONTROLLERS = {"nmpc": _nmpc, "rti": _rti, "linear-mpc": _linear}
+CONTROLLERS = {"nmpc": _nmpc, "rti": _rti, "linear-mpc": _linear, "linear-mpc-osqp": _linear_osqp}
 
 
 def _hover(psi: float = 0.0) -> np.ndarray:
@@ -139,9 +143,10 @@ def test_a_reference_infeasible_later_raises_when_the_window_reaches_it(crazyfli
 @pytest.mark.parametrize("name", sorted(CONTROLLERS))
 def test_without_the_check_the_reference_is_not_differentiated(crazyflie, name):
     ref = _LateInfeasible(0.0)  # infeasible everywhere
-    make = {"nmpc": NMPCSettings, "rti": RTISettings, "linear-mpc": LinearMPCSettings}[name]
-    cls = {"nmpc": NMPC, "rti": RTI, "linear-mpc": LinearMPC}[name]
-    mpc = cls(crazyflie, ref, settings=make(N=N, check_reference=False), fallback=None)
+    make = {"nmpc": NMPCSettings, "rti": RTISettings, "linear-mpc": LinearMPCSettings}[name.removesuffix("-osqp")]
+    cls = {"nmpc": NMPC, "rti": RTI, "linear-mpc": LinearMPC}[name.removesuffix("-osqp")]
+    extra = {"qp_solver": "osqp"} if name.endswith("-osqp") else {}
+    mpc = cls(crazyflie, ref, settings=make(N=N, check_reference=False, **extra), fallback=None)
     mpc(0.0, _hover())
     assert ref.accelerations == 0 and mpc.last_step.success
 
@@ -223,6 +228,17 @@ def _fail_from_now_on(mpc) -> None:
     elif isinstance(mpc, RTI):
         failing = RTI(mpc.params, mpc.reference, settings=replace(mpc.settings, qp_max_iter=1))
         mpc.functions, mpc._buf = failing.functions, failing._buf
+    elif mpc.settings.qp_solver == "das":
+        das = mpc._das
+
+        class _Capped:  # every solve stops at the cap on active-set changes: feasible, not optimal
+            def solve(self, x0, X_ref):
+                return das.solve(x0, X_ref)._replace(status="max_changes")
+
+            def reset(self):
+                das.reset()
+
+        mpc._das = _Capped()
     else:
         mpc.solver.update_settings(max_iter=1, check_termination=1, eps_abs=1e-15, eps_rel=1e-15)
 
