@@ -353,9 +353,13 @@ def test_the_linear_mpc_on_the_dual_active_set_saturates_exactly(crazyflie):
     )
 
 
-def test_the_dual_active_set_refuses_the_tilt_box_and_unknown_names():
-    with pytest.raises(ParameterError, match=r"qp_solver='das' handles the rotor limits only.*tilt_max_deg=25"):
-        LinearMPCSettings(qp_solver="das", tilt_max_deg=25.0)
+def test_the_dual_active_set_takes_the_tilt_box_and_refuses_unknown_names(crazyflie):
+    settings = LinearMPCSettings(qp_solver="das", tilt_max_deg=25.0)
+    mpc = LinearMPC(crazyflie, None, settings=settings, fallback=None)
+    prob = _problem(mpc, crazyflie)
+    np.testing.assert_array_equal(prob.x_index, [6, 7])  # phi, theta
+    np.testing.assert_array_equal(prob.x_max, [settings.tilt_box_rad] * 2)
+    np.testing.assert_array_equal(prob.x_min, [-settings.tilt_box_rad] * 2)
     with pytest.raises(ParameterError, match=r"LinearMPCSettings\.qp_solver must be one of \('osqp', 'das'\)"):
         LinearMPCSettings(qp_solver="daqp")
     with pytest.raises(ParameterError, match=r"LinearMPCSettings\.qp_precision must be one of"):

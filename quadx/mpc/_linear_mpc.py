@@ -38,8 +38,10 @@ read ``omega = omega_h + input_scale * z[input_index]``.
 By default (``qp_solver="das"``) the same QP (states eliminated) is solved exactly by the dual
 active set of :mod:`quadx.qp` (generated C, compiled at construction, so a C compiler is needed,
 and called through ctypes): the unconstrained minimiser from the finite-horizon Riccati
-recursion, the rotor limits by a dual active set; it covers input bounds only, so it does not
-take the tilt box. ``qp_solver="osqp"`` solves the sparse QP above with OSQP, to its tolerances.
+recursion, the rotor limits and the optional tilt box (|phi|, |theta| <= the box on
+x_1 .. x_N, the OSQP rows' bounds; roll and pitch are absolute and zero at hover, so the box
+needs no offset) by a dual active set. ``qp_solver="osqp"`` solves the sparse QP above with
+OSQP, to its tolerances.
 
 The step around the solve (reference window, yaw, feasibility check, fallback chain, clipping,
 record) is :class:`quadx.mpc._step.MPCStep`'s, shared with the NMPC and the RTI.
@@ -90,8 +92,8 @@ class LinearMPCSettings(MPCSettings):
     qp_solver : {"das", "osqp"}
         ``"das"`` (the default): the exact dual active-set solver of :mod:`quadx.qp` (generated
         C compiled at construction, which needs a C compiler; the rotor limits hold exactly;
-        input bounds only, so ``tilt_max_deg`` must be ``None``). The OSQP fields below do not
-        apply to it, except ``warm_start``. ``"osqp"``: OSQP on the sparse QP (to
+        the tilt box allowed, as exact bounds on the predicted roll and pitch). The OSQP fields
+        below do not apply to it, except ``warm_start``. ``"osqp"``: OSQP on the sparse QP (to
         ``eps_abs``/``eps_rel``; the tilt box allowed).
     qp_precision : {"double", "single"}
         The real type of the ``"das"`` build (``"single"`` is what the microcontroller runs).
@@ -119,7 +121,7 @@ class LinearMPCSettings(MPCSettings):
     Raises
     ------
     ParameterError
-        A field out of range or of the wrong type, named; ``qp_solver="das"`` with a tilt limit.
+        A field out of range or of the wrong type, named.
     """
 
     input_scale: float = 1000.0
@@ -149,11 +151,6 @@ class LinearMPCSettings(MPCSettings):
         if self.qp_precision not in _PRECISIONS:
             raise ParameterError(
                 f"LinearMPCSettings.qp_precision must be one of {_PRECISIONS}, got {self.qp_precision!r}"
-            )
-        if self.qp_solver == "das" and self.tilt_max_deg is not None:
-            raise ParameterError(
-                "LinearMPCSettings.qp_solver='das' handles the rotor limits only, not the tilt box of "
-                f"tilt_max_deg={self.tilt_max_deg!r}: use qp_solver='osqp' for a tilt limit"
             )
 
 
@@ -339,12 +336,19 @@ def linear_mpc_problem(params: QuadParams, settings: LinearMPCSettings, qp: Line
     params : QuadParams
         The prediction model's vehicle (its rotor limits bound the inputs).
     settings : LinearMPCSettings
-        Horizon and weights.
+        Horizon, weights and the tilt box (:attr:`quadx.mpc.MPCSettings.tilt_box_rad` on roll and pitch
+        of x_1 .. x_N, as the OSQP rows bound them).
     qp : LinearMPCQP
         The built QP (discrete model, terminal weight, input offset and scale).
     """
     from quadx.mpc._step import pad_state_weight
 
+    box = settings.tilt_box_rad
+    tilt = {} if box is None else {
+        "x_index": (STATE_INDEX["phi"], STATE_INDEX["theta"]),
+        "x_min": -box,
+        "x_max": box,
+    }  # fmt: skip
     return MPCProblem(
         A=qp.A_d,
         B=qp.B_d,
@@ -356,6 +360,7 @@ def linear_mpc_problem(params: QuadParams, settings: LinearMPCSettings, qp: Line
         u_max=params.omega_max,
         u_offset=qp.omega_h,
         u_scale=qp.input_scale,
+        **tilt,
     )
 
 

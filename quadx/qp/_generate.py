@@ -6,6 +6,10 @@
 over the nonzeros of each stage's matrices (one sparsity pattern shared by the stages, the
 model's entries as literals). The result compiles as C99 with ``-Wall -Wextra -Wdouble-promotion
 -Werror -pedantic`` in either precision and uses neither the heap nor stdio.
+
+The templates' state-bound code sits in line sections ``@@if state`` .. ``@@else`` .. ``@@end``
+(:func:`select_sections`), kept for a problem with state bounds and dropped without: a problem
+with input bounds only gets the input-bound solver's text, character for character.
 """
 
 from __future__ import annotations
@@ -23,12 +27,17 @@ from quadx.errors import ParameterError
 from quadx.qp._cformat import Precision, c_array, c_literal, c_sum, drop_zeros, sparse_rows
 from quadx.qp._problem import MPCProblem
 
-__all__ = ["QPSource", "check_options", "generate_c"]
+__all__ = ["QPSource", "check_options", "generate_c", "select_sections"]
 
 _EPS = {"single": float(np.finfo(np.float32).eps), "double": float(np.finfo(np.float64).eps)}
 #: Scan tolerance of the active set (scaled units): a bound violated by less is left out (the
 #: final clip then moves the input by at most this much).
 _PTOL = {"single": 1e-6, "double": 1e-10}
+#: Relative pivot below which a normal counts as dependent on the working set. Input bounds alone
+#: are independent (8 eps guards against rounding only); a state bound's normal can lie close to
+#: the span of the working set's, where a pivot of that size would multiply the rounding error of
+#: the multipliers by its inverse.
+_PIVTOL_STATE = {"single": 1e-4, "double": 1e-9}
 
 
 @dataclass(frozen=True)
@@ -80,8 +89,55 @@ class QPSource:
         return h, c
 
 
-def _template(name: str) -> Template:
-    return Template(resources.files("quadx.qp").joinpath("templates", name).read_text())
+def select_sections(text: str, flags: dict[str, bool]) -> str:
+    """``text`` with its ``@@if NAME`` / ``@@else`` / ``@@end`` line sections resolved.
+
+    A section's lines are kept when ``flags[NAME]`` is true (those after ``@@else`` when it is
+    false); the directive lines themselves are dropped. Sections nest.
+
+    Parameters
+    ----------
+    text : str
+        A template.
+    flags : dict of str to bool
+        The value of every name a section tests.
+
+    Raises
+    ------
+    ValueError
+        An unknown name, an ``@@else`` or ``@@end`` without its ``@@if``, or an unclosed section.
+    """
+    out: list[str] = []
+    stack: list[tuple[bool, bool]] = []  # (this section's branch kept, the enclosing text kept)
+    keep = True
+    for line in text.splitlines(keepends=True):
+        word = line.strip()
+        if word.startswith("@@if "):
+            name = word[5:].strip()
+            if name not in flags:
+                raise ValueError(f"template section of unknown name {name!r}")
+            stack.append((bool(flags[name]), keep))
+            keep = keep and bool(flags[name])
+        elif word == "@@else":
+            if not stack:
+                raise ValueError("@@else outside a template section")
+            branch, outer = stack[-1]
+            stack[-1] = (not branch, outer)
+            keep = outer and not branch
+        elif word == "@@end":
+            if not stack:
+                raise ValueError("@@end outside a template section")
+            keep = stack.pop()[1]
+        elif keep:
+            out.append(line)
+    if stack:
+        raise ValueError("unclosed template section")
+    return "".join(out)
+
+
+def _template(name: str, flags: dict[str, bool]) -> Template:
+    text = resources.files("quadx.qp").joinpath("templates", name).read_text()
+    return Template(select_sections(text, flags))
 
 
 def _inward(bounds: np.ndarray, precision: Precision, *, up: bool) -> np.ndarray:
@@ -129,6 +185,10 @@ def _assign(lines: list[str], out: str, indent: str = "        ") -> str:
 
 def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_changes: int | None = None) -> QPSource:
     """Generate the dual active-set solver of ``problem`` as C99.
+
+    With state bounds (``problem.x_index``) the constant ``MINV`` is ``M`` bordered by the state
+    rows' products (:meth:`quadx.qp.StateRows.bordered`) and the solver adds the state bounds
+    to its working set as it does the input bounds.
 
     Parameters
     ----------
@@ -182,6 +242,8 @@ def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_chan
     v_lo, v_hi = p.v_min, p.v_max
     u_lo = _inward(p.u_min, precision, up=True)
     u_hi = _inward(p.u_max, precision, up=False)
+    state = p.ns > 0
+    kernel = p.state_rows.bordered(cq.M) if state else cq.M
     data = [
         f"/* nonzeros: K {pat_k.sum()}/{pat_k.size}, KU {pat_ku.sum()}/{pat_ku.size}, "
         f"A_cl' {pat_aclt.sum()}/{pat_aclt.size}, A {pat_a.sum()}/{pat_a.size}, B {pat_b.sum()}/{pat_b.size} */",
@@ -194,8 +256,17 @@ def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_chan
         c_array("KK", np.array([k[pat_k] for k in K]), precision),
         c_array("KU", np.array([k[pat_ku] for k in KU]), precision),
         c_array("ACLT", np.array([a[pat_aclt] for a in ACLT]), precision),
-        c_array("MINV", cq.M, precision, per_line=8),
+        c_array("MINV", kernel, precision, per_line=8),
     ]
+    if state:
+        data[-1:-1] = [
+            "/* state bounds of x_1 .. x_N: states " + ", ".join(str(int(j)) for j in p.x_index) + " */",
+            c_array("XLO", _inward(p.x_min, precision, up=True), precision),
+            c_array("XHI", _inward(p.x_max, precision, up=False), precision),
+            "/* MINV: M = H^-1 bordered by the state rows G_s, [M, M G_s'; G_s M, G_s M G_s'] */",
+        ]
+    record = [f"        w->vu[NV + k * NS + {i}] = xn[{int(j)}];" for i, j in enumerate(p.x_index)]
+    flags = {"state": state}
     names = {
         "PREFIX": "quadx_qp",
         "MACRO": "QUADX_QP",
@@ -206,13 +277,15 @@ def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_chan
         "NU": str(nu),
         "N": str(N),
         "NV": str(p.nv),
+        "NS": str(p.ns),
+        "NE_SIZE": "QUADX_QP_NE" if state else "QUADX_QP_NV",
     }
-    header = _template("quadx_qp.h").substitute(names)
-    source = _template("quadx_qp.c").substitute(
+    header = _template("quadx_qp.h", flags).substitute(names)
+    source = _template("quadx_qp.c", flags).substitute(
         names,
         MAXIT=str(int(max_changes)),
         PTOL=c_literal(_PTOL[precision], precision),
-        PIVTOL=c_literal(8 * _EPS[precision], precision),
+        PIVTOL=c_literal(_PIVTOL_STATE[precision] if state else 8 * _EPS[precision], precision),
         COND=f"{cq.condition_number:.3e}",
         DATA="\n".join(data),
         NNZ_ACLT=str(int(pat_aclt.sum())),
@@ -222,5 +295,7 @@ def generate_c(problem: MPCProblem, *, precision: Precision = "single", max_chan
         BACKWARD=_assign(backward, "pk"),
         FEEDBACK="\n".join("        " + ln for ln in feedback),
         MODEL="\n".join("        " + ln for ln in model),
+        RECORD="\n".join(record),
+        NE="NE" if state else "NV",
     )
     return QPSource(header=header, source=source, precision=precision, max_changes=int(max_changes))

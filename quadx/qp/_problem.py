@@ -1,15 +1,18 @@
-"""The input-bounded linear-MPC problem: model, weights, horizon, input bounds and scaling.
+"""The linear-MPC problem: model, weights, horizon, input bounds, optional state box, scaling.
 
 The problem (``x_0`` measured, ``x_ref,k`` and the input offset ``u_off`` given)::
 
     min  sum_{k=0}^{N-1} 0.5 (x_k - x_ref,k)' Q (x_k - x_ref,k) + 0.5 (u_k - u_off)' R (u_k - u_off)
          + 0.5 (x_N - x_ref,N)' Q_e (x_N - x_ref,N)
-    s.t. x_{k+1} = A x_k + B u_k,   u_min <= u_k <= u_max,   k = 0..N-1
+    s.t. x_{k+1} = A x_k + B (u_k - u_off),   u_min <= u_k <= u_max,   k = 0..N-1,
+         x_min,i <= x_k[j_i] <= x_max,i,   k = 1..N, for the bounded states j_i (none by default)
 
 (the k = 0 state term is a constant). The solver works in scaled inputs
-``v_k = S^-1 (u_k - u_off)`` with ``S = diag(u_scale)``: ``x_{k+1} = A x_k + B S v_k`` (the offset
-drops out when ``A x + B u_off`` is the equilibrium's, as at hover with absolute states), weight
-``R_s = S R S`` and bounds ``S^-1 (u_min - u_off) <= v_k <= S^-1 (u_max - u_off)``.
+``v_k = S^-1 (u_k - u_off)`` with ``S = diag(u_scale)``: ``x_{k+1} = A x_k + B S v_k`` (the
+states are those of a model whose equilibrium input is ``u_off``, as the hover linearisation in
+absolute positions and angles), weight ``R_s = S R S`` and bounds
+``S^-1 (u_min - u_off) <= v_k <= S^-1 (u_max - u_off)``. A state bound is in the same
+coordinates as ``x``.
 """
 
 from __future__ import annotations
@@ -21,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from quadx.errors import ParameterError
-from quadx.qp._condense import CondensedQP, condense
+from quadx.qp._condense import CondensedQP, StateRows, condense, state_rows
 from quadx.qp._riccati import RiccatiGains, riccati_gains
 
 __all__ = ["MPCProblem"]
@@ -58,12 +61,14 @@ def _weight(value: Any, n: int, name: str, *, definite: bool) -> np.ndarray:
     return arr
 
 
-def _per_input(value: Any, nu: int, name: str) -> np.ndarray:
+def _per_input(value: Any, nu: int, name: str, what: str = "input") -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim == 0:
         arr = np.full(nu, float(arr))
     if arr.shape != (nu,):
-        raise ParameterError(f"MPCProblem.{name} must be a scalar or have shape ({nu},), got {arr.shape}")
+        raise ParameterError(
+            f"MPCProblem.{name} must be a scalar or have shape ({nu},) (one per {what}), got {arr.shape}"
+        )
     if not np.isfinite(arr).all():
         raise ParameterError(f"MPCProblem.{name} has a non-finite entry (NaN or inf)")
     arr = np.array(arr)
@@ -73,7 +78,7 @@ def _per_input(value: Any, nu: int, name: str) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class MPCProblem:
-    """An input-bounded linear MPC, checked.
+    """A linear MPC with input bounds and an optional state box, checked.
 
     Its gains and condensed QP are precomputed in double.
 
@@ -100,12 +105,18 @@ class MPCProblem:
     u_scale : float or array_like, shape (nu,)
         Scale of the solver's variables ``v = (u - u_offset) / u_scale``, input units; choose it
         so that ``v`` is of order one (single precision needs it).
+    x_index : sequence of int
+        The states bounded on the predicted x_1 .. x_N (distinct indices into x); empty (the
+        default): input bounds only.
+    x_min, x_max : float or array_like, shape (len(x_index),)
+        Their bounds, state units, finite, ``x_min < x_max``, the same at every stage.
 
     Raises
     ------
     ParameterError
         A field of the wrong shape, non-finite, a weight not symmetric or not (semi-)definite,
-        empty bounds, a non-positive scale or horizon; the message names the field.
+        empty bounds, a non-positive scale or horizon, a state index out of range or repeated;
+        the message names the field.
     """
 
     A: Any
@@ -118,6 +129,9 @@ class MPCProblem:
     u_max: Any
     u_offset: Any = 0.0
     u_scale: Any = 1.0
+    x_index: Any = ()
+    x_min: Any = ()
+    x_max: Any = ()
 
     def __post_init__(self) -> None:
         if isinstance(self.N, bool) or not isinstance(self.N, (int, np.integer)) or self.N < 1:
@@ -142,6 +156,27 @@ class MPCProblem:
             )
         if not (self.u_scale > 0).all():
             raise ParameterError(f"MPCProblem.u_scale must be positive, got {self.u_scale}")
+        self._check_state_box(nx)
+
+    def _check_state_box(self, nx: int) -> None:
+        index = np.asarray(self.x_index)
+        if index.ndim != 1 or (index.size and not np.issubdtype(index.dtype, np.integer)):
+            raise ParameterError(f"MPCProblem.x_index must be a sequence of state indices, got {self.x_index!r}")
+        index = index.astype(int)
+        if index.size and (index.min() < 0 or index.max() >= nx):
+            raise ParameterError(f"MPCProblem.x_index must index the {nx} states, got {index.tolist()}")
+        if np.unique(index).size != index.size:
+            raise ParameterError(f"MPCProblem.x_index must not repeat a state, got {index.tolist()}")
+        index.setflags(write=False)
+        object.__setattr__(self, "x_index", index)
+        for name in ("x_min", "x_max"):
+            object.__setattr__(self, name, _per_input(getattr(self, name), index.size, name, what="bounded state"))
+        if not (self.x_min < self.x_max).all():
+            bad = int(np.argmin(self.x_max - self.x_min))
+            raise ParameterError(
+                f"MPCProblem.x_min must be below x_max for every bounded state: state {index[bad]} has "
+                f"[{self.x_min[bad]:g}, {self.x_max[bad]:g}]"
+            )
 
     @property
     def nx(self) -> int:
@@ -177,6 +212,16 @@ class MPCProblem:
     def v_max(self) -> np.ndarray:
         """Upper bounds of the scaled inputs, (nu,)."""
         return (self.u_max - self.u_offset) / self.u_scale
+
+    @property
+    def ns(self) -> int:
+        """Number of bounded states per stage (0: input bounds only)."""
+        return int(self.x_index.size)
+
+    @cached_property
+    def state_rows(self) -> StateRows:
+        """The state bounds as rows of the condensed QP (double)."""
+        return state_rows(self.condensed, self.x_index, self.x_min, self.x_max)
 
     @cached_property
     def gains(self) -> RiccatiGains:

@@ -23,7 +23,7 @@ from quadx.qp._problem import MPCProblem
 __all__ = ["STATUS_NAMES", "DualActiveSetSolver", "QPSolution"]
 
 #: The C return codes by value.
-STATUS_NAMES: dict[int, str] = {0: "solved", 1: "max_changes", 2: "nonfinite", 3: "singular"}
+STATUS_NAMES: dict[int, str] = {0: "solved", 1: "max_changes", 2: "nonfinite", 3: "singular", 4: "infeasible"}
 
 
 class QPSolution(NamedTuple):
@@ -37,14 +37,16 @@ class QPSolution(NamedTuple):
         The plan u_0 .. u_{N-1}, input units (float64), within [u_min, u_max] bit for bit.
     status : str
         ``"solved"`` (the exact minimiser), ``"max_changes"`` (the cap on active-set changes was
-        hit: feasible, not optimal) or ``"singular"`` (a pivot vanished in rounding: feasible,
-        not optimal).
+        hit: within the input bounds, not optimal), ``"singular"`` (a pivot vanished in
+        rounding: within the input bounds, not optimal) or, with state bounds, ``"infeasible"``
+        (no plan within the input bounds keeps the states within theirs).
     changes : int
         Active-set changes (bounds added plus bounds removed).
     active : numpy.ndarray of int32
-        Indices ``k nu + j`` of the active bounds (stage k, input j).
+        Indices of the active bounds: ``k nu + j`` (stage k, input j) or, for a state bound,
+        ``N nu + (k - 1) ns + i`` (x_k, the i-th of ``problem.x_index``).
     upper : numpy.ndarray of int8
-        Per active bound: 1 at u_max, 0 at u_min.
+        Per active bound: 1 at u_max (x_max), 0 at u_min (x_min).
     """
 
     u: np.ndarray

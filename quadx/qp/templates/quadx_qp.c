@@ -9,6 +9,12 @@
  *     is added; a bound whose multiplier would turn negative on the way is removed. The loop ends when
  *     v is within the bounds (the exact minimiser) or after QUADX_QP_MAXIT changes.
  *  3. u = u_off + u_scale v, clipped to [u_min, u_max], the active bounds set exactly.
+@@if state
+ * State bounds XLO <= x_k[j] <= XHI (k = 1 .. N) are rows n_r' v + c_r(x0) of the condensed QP: the
+ * products of their normals with M border it (MINV is [M, M G_s'; G_s M, G_s M G_s'], NE x NE), their
+ * values at v_u come from the Riccati pass's rollout. A state bound whose normal depends on W enters by
+ * a step in the multipliers alone (a bound of W leaves), or shows the QP infeasible.
+@@end
  */
 #include "${PREFIX}.h"
 
@@ -16,13 +22,21 @@
 #define NU ${MACRO}_NU
 #define NH ${MACRO}_N
 #define NV ${MACRO}_NV
+@@if state
+#define NS ${MACRO}_NS
+#define NE ${MACRO}_NE
+@@end
 
 /* cap on active-set changes per solve (define it on the command line to change it) */
 #ifndef QUADX_QP_MAXIT
 #define QUADX_QP_MAXIT ${MAXIT}
 #endif
 
+@@if state
+/* a bound violated by more than PTOL (scaled units; state units for a state bound) enters the working set */
+@@else
 /* a bound violated by more than PTOL (scaled units) enters the working set */
+@@end
 #define PTOL ${PTOL}
 /* an LDL' pivot below PIVTOL times its diagonal entry of M counts as vanished */
 #define PIVTOL ${PIVTOL}
@@ -35,6 +49,9 @@ ${DATA}
 
 /* v_u: backward p_N = -Q_e r_N, p_k = -Q r_k + A_cl,k' p_{k+1}; forward v_k = -K_k x_k - KU_k p_{k+1},
  * x_{k+1} = A x_k + B v_k. */
+@@if state
+/* The bounded states of x_1 .. x_N of this rollout follow v_u: vu[NV + (k - 1) NS + i]. */
+@@end
 static void riccati(${PREFIX}_work *w, const quadx_real *x0, const quadx_real *xref)
 {
     int k;
@@ -58,8 +75,14 @@ ${BACKWARD}
         (void)K;
         (void)KUk;
 ${FEEDBACK}
+@@if state
+${MODEL}
+${RECORD}
+        if (k == NH - 1) break;
+@@else
         if (k == NH - 1) break;
 ${MODEL}
+@@end
         {
             int i;
             for (i = 0; i < NX; i++) x[i] = xn[i];
@@ -71,7 +94,7 @@ ${MODEL}
 static int ldl_add(${PREFIX}_work *w, int n)
 {
     int l, m;
-    const quadx_real *Mi = MINV + w->widx[n] * NV;
+    const quadx_real *Mi = MINV + w->widx[n] * ${NE};
     quadx_real *Ln = &L_(n, 0), d;
     for (l = 0; l < n; l++) {
         quadx_real s = (w->wsg[n] == w->wsg[l] ? Mi[w->widx[l]] : -Mi[w->widx[l]]);
@@ -94,6 +117,12 @@ static void multipliers(${PREFIX}_work *w)
     int i, j;
     for (i = 0; i < w->nw; i++) {
         int ii = w->widx[i];
+@@if state
+        if (ii >= NV) {
+            w->lst[i] = w->wsg[i] > 0 ? w->vu[ii] - XHI[(ii - NV) % NS] : XLO[(ii - NV) % NS] - w->vu[ii];
+            continue;
+        }
+@@end
         w->lst[i] = w->wsg[i] > 0 ? w->vu[ii] - VHI[ii % NU] : VLO[ii % NU] - w->vu[ii];
     }
     for (i = 0; i < w->nw; i++) {
@@ -124,18 +153,76 @@ static int remove_bound(${PREFIX}_work *w, int j)
     return ok;
 }
 
+@@if state
+/* vv = v_u - sum_l s_l lam_l M a_l, and the bounded states with it (the bordered M's rows, whose
+ * last N NS entries are the state rows' n_r' M a_l) */
+@@else
 /* vv = v_u - sum_l s_l lam_l M(:, i_l) */
+@@end
 static void primal(${PREFIX}_work *w)
 {
     int i, l;
-    for (i = 0; i < NV; i++) w->vv[i] = w->vu[i];
+    for (i = 0; i < ${NE}; i++) w->vv[i] = w->vu[i];
     for (l = 0; l < w->nw; l++) {
-        const quadx_real *Mi = MINV + w->widx[l] * NV; /* M is symmetric: row = column */
+        const quadx_real *Mi = MINV + w->widx[l] * ${NE}; /* M is symmetric: row = column */
         quadx_real c = w->wsg[l] > 0 ? w->lam[l] : -w->lam[l];
-        for (i = 0; i < NV; i++) w->vv[i] -= c * Mi[i];
+        for (i = 0; i < ${NE}; i++) w->vv[i] -= c * Mi[i];
     }
 }
 
+@@if state
+/* the previous working set one stage later: stage k + 1 moves to k, the last stage also stays (state
+ * bounds alike, x_{k+1} to x_k; at most NV entries) */
+static void shift_working_set(${PREFIX}_work *w)
+{
+    int l, n = 0, m;
+    for (l = 0; l < w->nw; l++) {
+        int i = w->widx[l];
+        if (i < NV ? i >= NU : i >= NV + NS) {
+            w->widx[n] = i - (i < NV ? NU : NS);
+            w->wsg[n] = w->wsg[l];
+            n++;
+        }
+    }
+    m = w->nw = n;
+    for (l = 0; l < m && w->nw < NV; l++) {
+        int i = w->widx[l];
+        if (i < NV ? i >= NV - 2 * NU : i >= NE - 2 * NS) {
+            w->widx[w->nw] = i + (i < NV ? NU : NS);
+            w->wsg[w->nw] = w->wsg[l];
+            w->nw++;
+        }
+    }
+}
+
+/* The normal entering at position nw depends on the working set (its pivot vanished): a_n = C_W' r in
+ * M's metric, so raising its multiplier by t and lowering W's by t r keeps the primal point and raises
+ * the dual objective. t stops where a multiplier of W reaches zero; that bound leaves and a_n enters
+ * with multiplier t. Returns ${MACRO}_SOLVED, ${MACRO}_INFEASIBLE if none limits t (a_n stays out) or
+ * ${MACRO}_SINGULAR if a pivot vanished. */
+static int dual_step(${PREFIX}_work *w)
+{
+    int n = w->nw, l, m, jblock = -1;
+    quadx_real *r = w->lst, t = 0;
+    const quadx_real *Ln = &L_(n, 0); /* D^-1 L^-1 C_W M a_n, from ldl_add */
+    for (l = n - 1; l >= 0; l--) {
+        quadx_real s = Ln[l];
+        for (m = l + 1; m < n; m++) s -= L_(m, l) * r[m];
+        r[l] = s;
+    }
+    for (l = 0; l < n; l++)
+        if (r[l] > 0 && (jblock < 0 || w->lam[l] < t * r[l])) {
+            t = w->lam[l] / r[l];
+            jblock = l;
+        }
+    if (jblock < 0) return ${MACRO}_INFEASIBLE;
+    for (l = 0; l < n; l++) w->lam[l] -= t * r[l];
+    w->lam[jblock] = 0;
+    w->lam[n] = t;
+    w->nw++; /* a_n joins, then the blocking bound leaves (the rows after it refactored, a_n's last) */
+    return remove_bound(w, jblock) ? ${MACRO}_SOLVED : ${MACRO}_SINGULAR;
+}
+@@else
 /* the previous working set one stage later: stage k + 1 moves to k, the last stage also stays */
 static void shift_working_set(${PREFIX}_work *w)
 {
@@ -156,6 +243,7 @@ static void shift_working_set(${PREFIX}_work *w)
         }
     }
 }
+@@end
 
 static int all_finite(const quadx_real *a, int n)
 {
@@ -174,7 +262,7 @@ int ${PREFIX}_solve(${PREFIX}_work *w, const quadx_real x0[NX], const quadx_real
     riccati(w, x0, x_ref);
     if (!all_finite(w->vu, NV)) { /* a NaN or inf in x0 or x_ref (or an overflow) reached the plan */
         w->nw = 0;
-        for (i = 0; i < NV; i++) {
+        for (i = 0; i < ${NE}; i++) {
             w->side[i] = 0;
             w->vv[i] = 0;
         }
@@ -185,10 +273,14 @@ int ${PREFIX}_solve(${PREFIX}_work *w, const quadx_real x0[NX], const quadx_real
         shift_working_set(w);
     else
         w->nw = 0;
-    for (i = 0; i < NV; i++) w->side[i] = 0;
+    for (i = 0; i < ${NE}; i++) w->side[i] = 0;
     for (l = 0; l < w->nw; l++) {
         w->side[w->widx[l]] = w->wsg[l];
+@@if state
+        if (!ldl_add(w, l)) w->nw = 0; /* dependent normals (state bounds with input bounds): start cold */
+@@else
         if (!ldl_add(w, l)) w->nw = 0; /* cannot happen for distinct bounds: start cold */
+@@end
     }
     /* a warm working set keeps only bounds with non-negative multipliers (dual feasible) */
     while (w->nw > 0) {
@@ -205,7 +297,7 @@ int ${PREFIX}_solve(${PREFIX}_work *w, const quadx_real x0[NX], const quadx_real
         if (!remove_bound(w, jmin)) w->nw = 0;
     }
     if (w->nw == 0)
-        for (i = 0; i < NV; i++) w->side[i] = 0;
+        for (i = 0; i < ${NE}; i++) w->side[i] = 0;
     for (l = 0; l < w->nw; l++) w->lam[l] = w->lst[l];
     primal(w);
     while (status == ${MACRO}_SOLVED) {
@@ -226,6 +318,22 @@ int ${PREFIX}_solve(${PREFIX}_work *w, const quadx_real x0[NX], const quadx_real
                 }
             }
         }
+@@if state
+        for (k = 0, i = NV; k < NH; k++) { /* the most violated state bound outside W, x_1 .. x_N */
+            for (l = 0; l < NS; l++, i++) {
+                if (w->side[i]) continue;
+                if (w->vv[i] - XHI[l] > vmax) {
+                    vmax = w->vv[i] - XHI[l];
+                    imax = i;
+                    smax = 1;
+                } else if (XLO[l] - w->vv[i] > vmax) {
+                    vmax = XLO[l] - w->vv[i];
+                    imax = i;
+                    smax = -1;
+                }
+            }
+        }
+@@end
         if (imax < 0) break; /* primal feasible, dual feasible: the minimiser */
         if (it >= QUADX_QP_MAXIT) {
             status = ${MACRO}_CAPPED;
@@ -236,12 +344,21 @@ int ${PREFIX}_solve(${PREFIX}_work *w, const quadx_real x0[NX], const quadx_real
         w->lam[w->nw] = 0;
         w->side[imax] = smax;
         it++;
+@@if state
+        if (ldl_add(w, w->nw) && w->nw < NV) { /* NV bounds in W span every normal */
+            w->nw++;
+        } else if ((status = dual_step(w)) != ${MACRO}_SOLVED) { /* a_n depends on W */
+            if (status == ${MACRO}_INFEASIBLE) w->side[imax] = 0;
+            break;
+        }
+@@else
         if (!ldl_add(w, w->nw)) {
             w->side[imax] = 0;
             status = ${MACRO}_SINGULAR;
             break;
         }
         w->nw++;
+@@end
         for (;;) { /* towards the multipliers with W at equality; bounds whose multiplier vanishes leave */
             int jblock = -1;
             quadx_real alpha = 1;

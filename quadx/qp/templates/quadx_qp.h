@@ -4,7 +4,12 @@
  * ${PREFIX}_solve(x0, x_ref, warm, u, info) minimises
  *   sum_k 0.5 (x_k - x_ref,k)' Q (x_k - x_ref,k) + 0.5 (u_k - u_off)' R (u_k - u_off)
  *   + 0.5 (x_N - x_ref,N)' Q_e (x_N - x_ref,N)   s.t.  x_{k+1} = A x_k + B u_k,  u_min <= u_k <= u_max
+@@if state
+ *   and x_min <= x_k[j] <= x_max (k = 1 .. N) on ${NS} bounded states
+ * exactly (a dual active set on the input and state bounds), with every constant compiled in. Reals are
+@@else
  * exactly (a dual active set on the input bounds), with every constant compiled in. Reals are
+@@end
  * quadx_real (${REAL}); memory is the caller's (${PREFIX}_work) or constant; no heap, no stdio.
  */
 #ifndef ${GUARD}
@@ -19,6 +24,10 @@ typedef ${REAL} quadx_real;
 #define ${MACRO}_NU ${NU}
 #define ${MACRO}_N ${N}
 #define ${MACRO}_NV ${NV}
+@@if state
+#define ${MACRO}_NS ${NS} /* bounded states per stage, on x_1 .. x_N */
+#define ${MACRO}_NE (${MACRO}_NV + ${MACRO}_N * ${MACRO}_NS) /* input bounds and state bounds */
+@@end
 #define ${MACRO}_DOUBLE ${IS_DOUBLE}
 
 /* return status of ${PREFIX}_solve */
@@ -26,21 +35,39 @@ typedef ${REAL} quadx_real;
 #define ${MACRO}_CAPPED 1    /* the cap on active-set changes was hit: u is within the bounds, not optimal */
 #define ${MACRO}_NONFINITE 2 /* a NaN or inf of x0 or x_ref entered the plan: u is u_off clipped to the bounds */
 #define ${MACRO}_SINGULAR 3  /* an active-set pivot vanished in rounding: u is within the bounds, not optimal */
+@@if state
+#define ${MACRO}_INFEASIBLE 4 /* no plan within the input bounds keeps the states within theirs: u is not optimal */
+@@end
 
 typedef struct {
     int changes;                 /* active-set changes (bounds added plus bounds removed) */
     int n_active;                /* active bounds at the returned point */
+@@if state
+    int active[${MACRO}_NV];     /* first n_active: k * NU + j (stage k, input j), NV + (k - 1) * NS + i (x_k, state i) */
+@@else
     int active[${MACRO}_NV];     /* their indices k * NU + j (stage k, input j), first n_active */
+@@end
+@@if state
+    signed char upper[${MACRO}_NV]; /* 1: at u_max (x_max), 0: at u_min (x_min) */
+@@else
     signed char upper[${MACRO}_NV]; /* 1: at u_max, 0: at u_min */
+@@end
 } ${PREFIX}_info;
 
 /* The solver's memory: owned by the caller (a static variable on a microcontroller), one per
  * independent problem instance; its contents carry the active set from one solve to the next. */
 typedef struct {
-    quadx_real vu[${MACRO}_NV], vv[${MACRO}_NV], pp[${MACRO}_N * ${MACRO}_NX];
+    quadx_real vu[${NE_SIZE}], vv[${NE_SIZE}], pp[${MACRO}_N * ${MACRO}_NX];
+@@if state
+    /* the working set has at most NV bounds, and one more while a dependent state bound enters */
+    quadx_real LL[${MACRO}_NV * (${MACRO}_NV + 1) / 2 + 1], DD[${MACRO}_NV + 1], lam[${MACRO}_NV + 1], lst[${MACRO}_NV + 1];
+    int widx[${MACRO}_NV + 1], nw;
+    signed char wsg[${MACRO}_NV + 1], side[${MACRO}_NE];
+@@else
     quadx_real LL[${MACRO}_NV * (${MACRO}_NV - 1) / 2 + 1], DD[${MACRO}_NV], lam[${MACRO}_NV], lst[${MACRO}_NV];
     int widx[${MACRO}_NV], nw;
     signed char wsg[${MACRO}_NV], side[${MACRO}_NV];
+@@end
 } ${PREFIX}_work;
 
 /* sizeof(${PREFIX}_work), for callers that cannot see the struct (bindings) */
