@@ -1,14 +1,17 @@
-"""An exact QP solver for the input-bounded linear MPC, generated as C for the host and the MCU.
+"""An exact QP solver for the linear MPC, generated as C for the host and the MCU.
 
 One algorithm for both: the condensed QP in the scaled inputs, its unconstrained minimiser from
-the finite-horizon Riccati recursion, the input bounds by a dual active set (Goldfarb-Idnani) on
+the finite-horizon Riccati recursion, the input bounds (and optional bounds on states of the
+predicted x_1 .. x_N, such as the tilt box) by a dual active set (Goldfarb-Idnani) on
 ``M = H^-1`` with an LDL' factor grown by one row per added bound. Everything the solve needs is
 precomputed in double (:class:`MPCProblem`) and compiled in as constants (:func:`generate_c`,
 C99, ``quadx_real`` float or double, no heap, no stdio); :class:`DualActiveSetSolver` builds it
 through the compile cache and calls it with ctypes.
 
 The solution is exact (to rounding) whenever the status is ``"solved"``; the inputs always lie
-within their bounds. What it ignores: state constraints (the tilt box) and time-varying input
+within their bounds, the bounded states within theirs to rounding. A state bound is a general
+inequality on v (a row of the condensed input-to-state map, :class:`StateRows`); without state
+bounds the generated C is the input-bound solver's alone. What it ignores: time-varying input
 references (the cost measures the inputs from one fixed offset, the hover speed).
 
 For the real-time iteration's QP, whose dynamics change at every step (A_k, B_k, b_k along the
@@ -19,7 +22,7 @@ host (:class:`RiccatiActiveSetSolver`) and the MCU.
 """
 
 from quadx.qp._build import HOST_FLAGS, STRICT_FLAGS, build_library
-from quadx.qp._condense import CondensedQP, condense
+from quadx.qp._condense import CondensedQP, StateRows, condense, state_rows
 from quadx.qp._generate import QPSource, generate_c
 from quadx.qp._lq import LQProblem, LQSource, generate_lq_c
 from quadx.qp._lq_solver import LQ_STATUS_NAMES, LQSolution, RiccatiActiveSetSolver
@@ -42,9 +45,11 @@ __all__ = [
     "QPSource",
     "RiccatiActiveSetSolver",
     "RiccatiGains",
+    "StateRows",
     "build_library",
     "condense",
     "generate_c",
     "generate_lq_c",
     "riccati_gains",
+    "state_rows",
 ]
