@@ -455,3 +455,20 @@ def test_an_unreachable_tilt_box_fails_the_step_and_falls_back(crazyflie):
     mpc = LinearMPC(crazyflie, TASK_A.reference(), settings=settings, fallback="lqr")
     u = mpc(0.0, x)
     assert mpc.last_step.fallback == "lqr" and np.all(u >= crazyflie.omega_min) and np.all(u <= crazyflie.omega_max)
+
+
+def test_the_tilt_limited_benchmarks_run_side_by_side():
+    """``linear-mpc-tilt/task-a`` (the default, the dual active set) beside ``linear-mpc-osqp-tilt/task-a``, quick."""
+    from quadx.bench import run_benchmarks
+
+    das, osqp_ = run_benchmarks(["linear-mpc-tilt/task-a", "linear-mpc-osqp-tilt/task-a"], quick=True)["results"]
+    assert das["qp_solver"] == "das" and osqp_["qp_solver"] == "osqp"
+    for res in (das, osqp_):
+        assert res["failures"] == 0 and res["fallbacks"] == 0 and res["tilt_max_deg"] == TILT_DEG
+        assert res["median_ms"] <= res["p90_ms"] and res["call_median_ms"] >= res["median_ms"]
+    assert das["max_tilt_excess_rad"] <= 1e-9 and das["max_rotor_excess_rad_s"] == 0.0
+    assert das["max_active_bounds"] > 0 and das["mean_iterations"] > 0
+    if das["exact_oracle"].startswith("daqp"):
+        assert das["max_du_exact_rad_s"] <= 1e-6
+    # OSQP's default tolerance (1e-3) leaves its plans off the exact QP's and beyond the box
+    assert osqp_["max_du_exact_rad_s"] > 1e3 * das["max_du_exact_rad_s"] and osqp_["max_tilt_excess_rad"] > 1e-4

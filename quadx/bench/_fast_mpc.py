@@ -1,4 +1,4 @@
-"""Fast-MPC benchmarks: ``rti/task-*``, ``linear-mpc/task-*``, ``linear-mpc-osqp/task-*``.
+"""Fast-MPC benchmarks: ``rti/task-*``, ``linear-mpc[-osqp]/task-*`` and their tilt-limited kin.
 
 The tasks are :mod:`quadx.tasks`' (as for the NMPC benchmarks: same problem, settings, plant and
 RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`, HPIPM) and the linear MPC
@@ -37,6 +37,15 @@ the record). The time split of the solve:
   and R - rho I since it adds rho to both; its terminal weight is its own Riccati matrix, not
   the task's 10 Q, which it cannot take; solved once at the start before its plans are read;
   ``tinympc_python_call_median_ms`` its whole call: the window sampled, the solve, the clip).
+- Tilt-limited linear MPC (``linear-mpc-tilt/task-*`` on the default QP solver, the dual active
+  set in double; ``linear-mpc-osqp-tilt/task-*`` on OSQP at its default settings): the task
+  with a tilt limit whose box is active (``tilt_max_deg``: 10 deg on task A, 8 deg on task B),
+  the same figures, and per step checks of the plan: ``max_tilt_excess_rad`` (the predicted roll
+  and pitch of x_1 .. x_N, the model's rollout of the plan, beyond the box),
+  ``max_rotor_excess_rad_s`` (the plan beyond the rotor limits), ``max_du_exact_rad_s`` and
+  ``max_du0_exact_rad_s`` (the plan and its first move against the exact QP solution on the
+  same state and window: DAQP on the condensed QP where installed, else OSQP at eps 1e-10 with
+  polishing; ``exact_oracle`` says which).
 """
 
 from __future__ import annotations
@@ -54,8 +63,12 @@ import numpy as np
 from quadx.bench._nmpc import _figures, _task, _timed
 from quadx.bench._registry import register, register_tasks
 from quadx.mpc import RTI, LinearMPC, RTISettings, build_rti_functions, linear_mpc_problem
+from quadx.qp import MPCProblem
 from quadx.sim import StepRecord
 from quadx.tasks import TASK_B, TASKS
+
+#: Tilt limit of the tilt-limited benchmarks per task, deg (each task's box is active).
+TILT_DEG: dict[str, float] = {"a": 10.0, "b": 8.0}
 
 
 def _median_ms(records, key: str) -> float:
@@ -309,3 +322,113 @@ def _tinympc_figures(mpc: LinearMPC, params, reference, x0, steps) -> dict:
 def bench_linear_mpc_das_task_b(quick: bool = False) -> dict:
     """Task B by the linear MPC on the exact dual active set: ``linear-mpc/task-b``'s figures."""
     return _default_linear_figures("b", quick)
+
+
+class _PlanRecorder:
+    """Wraps a linear MPC: each call's state, reference window and plan (for the checks)."""
+
+    def __init__(self, inner: LinearMPC) -> None:
+        self.inner, self.reference = inner, inner.reference
+        self.plans: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+
+    def reset(self) -> None:
+        self.inner.reset()
+
+    @property
+    def last_step(self):
+        return self.inner.last_step
+
+    def __call__(self, t, x):
+        u = self.inner(t, x)
+        if self.inner.last_step.fallback is None:
+            pred = self.inner.prediction
+            self.plans.append((np.array(x), np.array(pred.X_ref), np.array(pred.U)))
+        return u
+
+
+def _exact_qp(mpc: LinearMPC, prob: MPCProblem):
+    """``(solve(x0, X_ref) -> U*, name)``: the exact QP solution by DAQP, else by OSQP at 1e-10."""
+    try:
+        import daqp
+    except ImportError:
+        daqp = None
+    if daqp is not None:
+        from importlib.metadata import version
+
+        cq, rows, N = prob.condensed, prob.state_rows, prob.N
+
+        def solve(x0, X_ref):
+            c = rows.Phi @ x0
+            hi = np.concatenate([np.tile(prob.v_max, N), rows.upper - c])
+            lo = np.concatenate([np.tile(prob.v_min, N), rows.lower - c])
+            v, _, flag, _ = daqp.solve(cq.H, cq.gradient(x0, X_ref), rows.G, hi, lo, primal_tol=1e-12)
+            return prob.u_offset + prob.u_scale * np.reshape(v, (N, prob.nu)) if flag == 1 else None
+
+        return solve, f"daqp {version('daqp')}"
+    import osqp
+
+    qp = mpc.qp
+    solver = osqp.OSQP()
+    q, lb, ub = qp.vectors(np.zeros(qp.nx), np.zeros((prob.N + 1, 12)))
+    solver.setup(qp.P, q, qp.A, lb, ub, verbose=False, eps_abs=1e-10, eps_rel=1e-10, polishing=True, max_iter=400000)
+
+    def solve(x0, X_ref):
+        q, lb, ub = qp.vectors(x0, X_ref)
+        solver.update(q=q, l=lb, u=ub)
+        res = solver.solve(raise_error=False)
+        return qp.omega_h + qp.input_scale * res.x[qp.input_index] if res.info.status == "solved" else None
+
+    return solve, "osqp eps 1e-10 polished"
+
+
+def _plan_checks(mpc: LinearMPC, plans) -> dict:
+    """The plans' excess over the tilt box and the rotor limits, and their distance to the exact QP's."""
+    prob = linear_mpc_problem(mpc.params, mpc.settings, mpc.qp)
+    rows, box = prob.state_rows, mpc.settings.tilt_box_rad
+    solve, oracle = _exact_qp(mpc, prob)
+    tilt = rotor = du = du0 = 0.0
+    for x0, X_ref, U in plans:
+        v = np.ravel((U - prob.u_offset) / prob.u_scale)
+        tilt = max(tilt, float(np.abs(rows.values(x0, v)).max()) - box)
+        rotor = max(rotor, float(np.max(U - prob.u_max)), float(np.max(prob.u_min - U)))
+        U_star = solve(x0, X_ref)
+        if U_star is not None:
+            du = max(du, float(np.abs(U - U_star).max()))
+            du0 = max(du0, float(np.abs(U[0] - U_star[0]).max()))
+    return {
+        "tilt_max_deg": mpc.settings.tilt_max_deg,
+        "tilt_box_deg": float(np.degrees(box)),
+        "max_tilt_excess_rad": max(tilt, 0.0),
+        "max_rotor_excess_rad_s": max(rotor, 0.0),
+        "max_du_exact_rad_s": du,
+        "max_du0_exact_rad_s": du0,
+        "exact_oracle": oracle,
+    }
+
+
+def _tilt_task(name: str, quick: bool = False, *, qp_solver: str | None = None) -> dict:
+    """Task ``name`` with its tilt limit on ``qp_solver`` (default: the settings'), plans checked."""
+    params, reference, x0, steps = _task(name, quick)
+    settings = dataclasses.replace(TASKS[name].linear_mpc_settings(), tilt_max_deg=TILT_DEG[name])
+    if qp_solver is not None:
+        settings = dataclasses.replace(settings, qp_solver=qp_solver)
+    mpc, build_s = _timed(lambda: LinearMPC(params, reference, settings=settings, fallback="lqr"))
+    recorder = _PlanRecorder(mpc)
+    figures, records = _run(params, recorder, reference, x0, steps)
+    ok = [r for r in records if r.success] or records
+    figures.update(
+        build_s=build_s,
+        qp_solver=settings.qp_solver,
+        horizon=TASKS[name].horizon,
+        qp_solve_median_ms=_median_ms(ok, "qp_solve_s"),
+        **_call_split(records),
+        **_plan_checks(mpc, recorder.plans),
+    )
+    if settings.qp_solver == "das":
+        figures["max_active_bounds"] = int(max(r.extra.get("active_bounds", 0) for r in records))
+    return figures
+
+
+# Per task with its tilt limit: the default QP solver (the dual active set) and OSQP side by side.
+register_tasks("linear-mpc-tilt", _tilt_task, TASKS)
+register_tasks("linear-mpc-osqp-tilt", functools.partial(_tilt_task, qp_solver="osqp"), TASKS)

@@ -135,9 +135,9 @@ def select_sections(text: str, flags: dict[str, bool]) -> str:
     return "".join(out)
 
 
-def _template(name: str, flags: dict[str, bool]) -> Template:
+def _template(name: str, flags: dict[str, bool] | None = None) -> Template:
     text = resources.files("quadx.qp").joinpath("templates", name).read_text()
-    return Template(select_sections(text, flags))
+    return Template(select_sections(text, flags or {}))
 
 
 def _inward(bounds: np.ndarray, precision: Precision, *, up: bool) -> np.ndarray:
