@@ -78,7 +78,7 @@ def _per_input(value: Any, nu: int, name: str, what: str = "input") -> np.ndarra
 
 @dataclass(frozen=True, eq=False)
 class MPCProblem:
-    """A linear MPC with input bounds and an optional state box, checked.
+    """A linear MPC with input and optional state bounds, checked.
 
     Its gains and condensed QP are precomputed in double.
 
