@@ -120,7 +120,9 @@ class StateRows:
         return int(self.G.shape[0])
 
     def values(self, x0: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """The bounded states predicted from ``x0`` under the plan ``v``, shape (N ns,).
+        """The bounded states predicted under the plan ``v``.
+
+        From ``x0``; shape (N ns,), state units.
 
         Parameters
         ----------
@@ -132,9 +134,9 @@ class StateRows:
         return self.Phi @ np.asarray(x0, dtype=float) + self.G @ np.ravel(v)
 
     def bordered(self, M: np.ndarray) -> np.ndarray:
-        """``M`` bordered by the rows, ``[[M, M G'], [G M, G M G']]``, symmetric.
+        """``M`` bordered by the rows: ``[[M, M G'], [G M, G M G']]``.
 
-        The products ``a' M b`` of every pair of constraint normals (unit vectors of the input
+        Symmetric. The products ``a' M b`` of every pair of constraint normals (unit vectors of the input
         bounds, then the rows of ``G``), and in its columns ``M a``.
 
         Parameters
@@ -144,8 +146,7 @@ class StateRows:
         """
         MG = M @ self.G.T
         GMG = self.G @ MG
-        out = np.block([[M, MG], [MG.T, 0.5 * (GMG + GMG.T)]])
-        return out
+        return np.block([[M, MG], [MG.T, 0.5 * (GMG + GMG.T)]])
 
 
 def state_rows(cq: CondensedQP, index: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> StateRows:
