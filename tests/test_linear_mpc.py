@@ -74,6 +74,24 @@ def test_figure_eight_is_tracked(crazyflie, fly_task_b, qp_solver):
     assert np.mean([r.iterations for r in res.records]) < 40
 
 
+def test_without_a_c_compiler_the_default_falls_back_to_osqp_with_a_warning(
+    crazyflie, fly_task_b, monkeypatch, tmp_path, caplog
+):
+    """No compiler (and no cached library): the same QP on OSQP, said at WARNING, flown as OSQP flies."""
+    import quadx.qp._build as qp_build
+
+    monkeypatch.setenv("QUADX_CACHE_DIR", str(tmp_path))  # nothing compiled before
+    monkeypatch.setattr(qp_build, "find_compiler", lambda: None)
+    settings = LinearMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q)
+    with caplog.at_level("WARNING", logger="quadx.mpc._linear_mpc"):
+        mpc = LinearMPC(crazyflie, figure8_reference(), settings=settings)
+    (warning,) = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert "could not be compiled (no C compiler found" in warning and "with OSQP instead" in warning
+    assert settings.qp_solver == "das" and mpc.settings.qp_solver == "osqp"
+    res, rmse = fly_task_b(mpc)
+    assert rmse == pytest.approx(TASK_B_OSQP_RMSE_M, abs=1e-6) and res.metrics["fallbacks"] == 0
+
+
 def test_forced_qp_failure_is_survived_and_counted(crazyflie):
     ref = figure8_reference()
     mpc = LinearMPC(crazyflie, ref, settings=LinearMPCSettings(qp_solver="osqp", max_iter=1, check_termination=1))

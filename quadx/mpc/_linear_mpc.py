@@ -36,12 +36,12 @@ holds every matrix: set up OSQP with ``(P, M_q p, A, l_0 + M_l p, u_0 + M_u p)``
 read ``omega = omega_h + input_scale * z[input_index]``.
 
 By default (``qp_solver="das"``) the same QP (states eliminated) is solved exactly by the dual
-active set of :mod:`quadx.qp` (generated C, compiled at construction, so a C compiler is needed,
-and called through ctypes): the unconstrained minimiser from the finite-horizon Riccati
-recursion, the rotor limits and the optional tilt box (|phi|, |theta| <= the box on
-x_1 .. x_N, the OSQP rows' bounds; roll and pitch are absolute and zero at hover, so the box
-needs no offset) by a dual active set. ``qp_solver="osqp"`` solves the sparse QP above with
-OSQP, to its tolerances.
+active set of :mod:`quadx.qp` (generated C, compiled at construction and called through ctypes;
+without a C compiler the controller logs a WARNING and solves the same QP with OSQP): the
+unconstrained minimiser from the finite-horizon Riccati recursion, the rotor limits and the
+optional tilt box (|phi|, |theta| <= the box on x_1 .. x_N, the OSQP rows' bounds; roll and
+pitch are absolute and zero at hover, so the box needs no offset) by a dual active set.
+``qp_solver="osqp"`` solves the sparse QP above with OSQP, to its tolerances.
 
 The step around the solve (reference window, yaw, feasibility check, fallback chain, clipping,
 record) is :class:`quadx.mpc._step.MPCStep`'s, shared with the NMPC and the RTI.
@@ -49,16 +49,17 @@ record) is :class:`quadx.mpc._step.MPCStep`'s, shared with the NMPC and the RTI.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from quadx.errors import ParameterError
+from quadx.errors import CompileError, ParameterError
 from quadx.mpc._osqp import OSQPCore
 from quadx.mpc._settings import MPCSettings, check_flag, options_mapping, positive_float, positive_int
 from quadx.mpc._step import MPCStep, SolveOutcome, all_finite
@@ -67,6 +68,8 @@ from quadx.params import QuadParams
 from quadx.qp import DualActiveSetSolver, MPCProblem
 
 __all__ = ["LinearMPC", "LinearMPCQP", "LinearMPCSettings", "build_linear_mpc_qp", "linear_mpc_problem"]
+
+log = logging.getLogger(__name__)
 
 _QP_SOLVERS = ("osqp", "das")
 _PRECISIONS = ("double", "single")
@@ -91,8 +94,9 @@ class LinearMPCSettings(MPCSettings):
         1000 rad/s makes the QP well conditioned.
     qp_solver : {"das", "osqp"}
         ``"das"`` (the default): the exact dual active-set solver of :mod:`quadx.qp` (generated
-        C compiled at construction, which needs a C compiler; the rotor limits hold exactly;
-        the tilt box allowed, as exact bounds on the predicted roll and pitch). The OSQP fields
+        C compiled at construction; without a C compiler OSQP, with a WARNING; the rotor
+        limits hold exactly; the tilt box allowed, as exact bounds on the predicted roll and
+        pitch). The OSQP fields
         below do not apply to it, except ``warm_start``. ``"osqp"``: OSQP on the sparse QP (to
         ``eps_abs``/``eps_rel``; the tilt box allowed).
     qp_precision : {"double", "single"}
@@ -448,11 +452,19 @@ class LinearMPC(MPCStep):
         self._ref_padded = np.zeros((N + 1, nx))
         self._das: DualActiveSetSolver | None = None
         if settings.qp_solver == "das":
-            self._das = DualActiveSetSolver(
-                linear_mpc_problem(self.params, settings, self.qp),
-                precision=settings.qp_precision,
-                warm_start=settings.warm_start,
-            )
+            try:
+                self._das = DualActiveSetSolver(
+                    linear_mpc_problem(self.params, settings, self.qp),
+                    precision=settings.qp_precision,
+                    warm_start=settings.warm_start,
+                )
+            except CompileError as exc:  # no C compiler (or it failed): the same QP on OSQP
+                log.warning(
+                    "LinearMPC: the dual active set could not be compiled (%s); solving the same QP "
+                    "with OSQP instead: about 40 times slower, and exact only to OSQP's tolerance",
+                    str(exc).splitlines()[0],
+                )
+                self.settings = replace(settings, qp_solver="osqp")
 
     def reset(self) -> None:
         """Set the QP solver afresh, forget the plan, zero the counters.
