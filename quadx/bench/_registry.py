@@ -28,6 +28,7 @@ _MODULES: tuple[str, ...] = (
     "quadx.bench._codegen",
     "quadx.bench._mcu",
     "quadx.bench._mcu_peers",
+    "quadx.bench._acados",
 )
 
 

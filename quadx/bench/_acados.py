@@ -1,0 +1,259 @@
+"""acados beside quadx's NMPCs on task B: ``nmpc-acados-sqp/task-b``, ``rti-acados/task-b``.
+
+Each benchmark runs quadx's own solver as its benchmark does (``nmpc-sqp/task-b``: the
+Gauss-Newton SQP to convergence; ``rti/task-b``: the RTI, with that benchmark's baselines) and
+right after it acados on the identical problem and steps (SQP, or SQP-RTI with both phases):
+:mod:`quadx.bench._acados_peer`, run by the interpreter named by ``QUADX_ACADOS_PYTHON`` in a
+subprocess (acados comes with its own CasADi, which cannot share a process with quadx's).
+The top-level figures are quadx's; acados' are ``baselines.acados_sqp_*`` or
+``baselines.acados_sqp_rti_*``, and ``ratio_vs_acados_sqp`` / ``ratio_vs_acados_sqp_rti`` is
+quadx's median solve time over acados' (same run, same machine load).
+
+The problem file (:func:`peer_problem`) holds the prediction step and the plant's step as
+CasADi instructions (:func:`function_instructions`), the weights, rotor bounds, start and the
+reference sampled on the steps' grid. acados' generated solver is compiled once per problem
+and acados version into the compile cache (:func:`quadx.compile_cache.cache_dir`); everything
+else happens in a temporary folder.
+
+Without ``QUADX_ACADOS_PYTHON``, or when that interpreter cannot import acados, the
+benchmark's record is ``{"unavailable": reason}`` (and a WARNING is logged); when the peer
+fails, quadx's figures come with ``acados_error``: the peer's exit status and the tail of its
+output.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from quadx.bench import _acados_peer
+from quadx.bench._fast_mpc import _rti_task
+from quadx.bench._nmpc import _nmpc_task
+from quadx.bench._registry import register
+from quadx.compile_cache import cache_dir
+from quadx.model import build_model, fold_params, make_step
+from quadx.mpc import sample_reference
+from quadx.sim import plant_step
+from quadx.tasks import TASK_B
+
+__all__ = ["ENV_VAR", "PeerError", "acados_interpreter", "function_instructions", "peer_problem", "run_peer"]
+
+log = logging.getLogger(__name__)
+
+#: The environment variable naming the interpreter that has acados.
+ENV_VAR = "QUADX_ACADOS_PYTHON"
+#: Seconds the peer may take (it compiles acados' solver on its first run).
+PEER_TIMEOUT_S = 900.0
+#: Characters of the peer's output kept in an error message.
+_TAIL = 3000
+
+_OP_NAMES = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
+
+
+class PeerError(RuntimeError):
+    """The acados peer could not run or failed."""
+
+
+def function_instructions(fn: ca.Function) -> dict:
+    """An SX Function of dense vectors as the peer's instruction list.
+
+    Parameters
+    ----------
+    fn : casadi.Function
+        One output; SX, or MX that expands to SX.
+
+    Returns
+    -------
+    dict
+        ``sizes_in``, ``size_out``, ``instructions``
+        (:func:`quadx.bench._acados_peer.rebuild_function`).
+
+    Raises
+    ------
+    ValueError
+        More than one output, a sparse input or output, or an operation the peer does not know.
+    """
+    if not fn.is_a("SXFunction"):
+        fn = fn.expand()
+    if fn.n_out() != 1:
+        raise ValueError(f"{fn.name()}: the peer takes one output, the Function has {fn.n_out()}")
+    for i, sp in enumerate([*(fn.sparsity_in(j) for j in range(fn.n_in())), fn.sparsity_out(0)]):
+        if not (sp.is_dense() and sp.is_column()):
+            raise ValueError(f"{fn.name()}: argument {i} is not a dense column ({sp.dim()})")
+    instructions = []
+    for k in range(fn.n_instructions()):
+        op = _OP_NAMES.get(fn.instruction_id(k), str(fn.instruction_id(k)))
+        if op not in _acados_peer.SUPPORTED_OPS:
+            raise ValueError(f"{fn.name()}: CasADi operation {op} is not one the acados peer rebuilds")
+        constant = fn.instruction_constant(k) if op == "OP_CONST" else None
+        instructions.append([op, list(fn.instruction_output(k)), list(fn.instruction_input(k)), constant])
+    sizes_in = [fn.size1_in(j) for j in range(fn.n_in())]
+    return {"sizes_in": sizes_in, "size_out": fn.size1_out(0), "instructions": instructions}
+
+
+def peer_problem(kind: str, quick: bool = False) -> dict:
+    """Task B's MPC problem and closed loop, for the acados peer.
+
+    Parameters
+    ----------
+    kind : {"SQP", "SQP_RTI"}
+        acados' solver.
+    quick : bool
+        The smoke-sized run's steps.
+
+    Returns
+    -------
+    dict
+        The problem file's fields (:mod:`quadx.bench._acados_peer`).
+    """
+    if kind not in _acados_peer.KINDS:
+        raise ValueError(f"kind must be one of {_acados_peer.KINDS}, got {kind!r}")
+    params, settings = TASK_B.params(), TASK_B.nmpc_settings()
+    N, dt, steps = settings.N, settings.dt, TASK_B.n_steps(quick)
+    model = build_model(params)
+    step = fold_params(make_step(model.f, dt, "rk4", settings.substeps), model.p, name="step")
+    plant = plant_step(params, dt)
+    x0 = TASK_B.x0()
+    u_ref = np.full(4, params.omega_h)
+    x_check = x0 + np.linspace(0.01, 0.12, x0.size)
+    u_check = u_ref * np.array([1.01, 0.99, 1.02, 0.98])
+    reference = sample_reference(TASK_B.reference(), dt * np.arange(steps + N + 1))
+    return {
+        "format": _acados_peer.FORMAT,
+        "kind": kind,
+        "step": function_instructions(step),
+        "plant": function_instructions(plant),
+        "check": {
+            "x": x_check.tolist(),
+            "u": u_check.tolist(),
+            "step": np.asarray(step(x_check, u_check)).ravel().tolist(),
+            "plant": np.asarray(plant(x_check, u_check)).ravel().tolist(),
+        },
+        "dt": dt,
+        "N": N,
+        "Q": np.asarray(settings.Q).tolist(),
+        "R": np.asarray(settings.R).tolist(),
+        "Q_e": np.asarray(settings.Q_e).tolist(),
+        "u_min": np.full(4, params.omega_min).tolist(),
+        "u_max": np.full(4, params.omega_max).tolist(),
+        "u_ref": u_ref.tolist(),
+        "x0": x0.tolist(),
+        "reference": np.asarray(reference).tolist(),
+        "steps": steps,
+        "tol": settings.tol,
+        "qp_tol": settings.tol * 1e-2,
+        "max_iter": settings.max_iter,
+        "cache_dir": str(cache_dir()),
+    }
+
+
+def _peer_command(python: str, *args: str, timeout: float) -> dict:
+    """Run the peer with ``args`` (its result file added), its JSON result."""
+    with tempfile.TemporaryDirectory(prefix="quadx-acados-") as tmp:
+        out = Path(tmp) / "result.json"
+        cmd = [python, "-I", str(Path(_acados_peer.__file__)), *args, str(out)]
+        try:
+            proc = subprocess.run(cmd, cwd=tmp, capture_output=True, text=True, timeout=timeout)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise PeerError(f"{' '.join(cmd)}: {exc}") from None
+        if proc.returncode != 0 or not out.is_file():
+            tail = (proc.stdout + proc.stderr)[-_TAIL:]
+            raise PeerError(f"{' '.join(cmd)} exited with status {proc.returncode}:\n{tail}")
+        return json.loads(out.read_text())
+
+
+def acados_interpreter() -> tuple[str | None, str]:
+    """The interpreter that has acados, or None and why not.
+
+    Read from ``QUADX_ACADOS_PYTHON``; it must import acados (the peer's ``--probe``).
+
+    Returns
+    -------
+    tuple
+        ``(python, acados_version)``, or ``(None, reason)``.
+    """
+    python = os.environ.get(ENV_VAR, "")
+    if not python:
+        return None, f"{ENV_VAR} is not set (the interpreter of a virtual environment with comma-deps-acados)"
+    try:
+        probe = _peer_command(python, "--probe", timeout=120.0)
+    except PeerError as exc:
+        return None, f"{ENV_VAR}={python} cannot run acados: {exc}"
+    return python, probe["acados_version"]
+
+
+def run_peer(problem: dict, python: str) -> dict:
+    """acados' figures on ``problem``, from the peer run by ``python``.
+
+    Raises
+    ------
+    PeerError
+        The peer failed (the message ends with the tail of its output) or timed out.
+    """
+    with tempfile.TemporaryDirectory(prefix="quadx-acados-") as tmp:
+        path = Path(tmp) / "problem.json"
+        path.write_text(json.dumps(problem))
+        return _peer_command(python, str(path), timeout=PEER_TIMEOUT_S)
+
+
+#: Peer figures copied into ``baselines`` (prefixed ``acados_sqp_`` or ``acados_sqp_rti_``).
+_PEER_FIGURES = (
+    "median_ms",
+    "p90_ms",
+    "max_ms",
+    "time_tot_median_ms",
+    "mean_iterations",
+    "mean_qp_iterations",
+    "rmse_m",
+    "failures",
+    "steps",
+    "build_s",
+    "cached",
+)
+
+
+def _with_acados(kind: str, quick: bool, quadx_figures) -> dict[str, Any]:
+    python, why = acados_interpreter()
+    if python is None:
+        log.warning("acados peer unavailable: %s", why)
+        return {"unavailable": why}
+    figures = quadx_figures()
+    prefix = "acados_sqp" if kind == "SQP" else "acados_sqp_rti"
+    try:
+        peer = run_peer(peer_problem(kind, quick), python)
+    except PeerError as exc:
+        log.warning("acados peer failed: %s", exc)
+        return {**figures, "acados_error": str(exc)}
+    baselines = figures.setdefault("baselines", {})
+    baselines.update({f"{prefix}_{k}": peer[k] for k in _PEER_FIGURES})
+    baselines.update(acados_version=peer["acados_version"], acados_casadi_version=peer["casadi_version"])
+    figures[f"ratio_vs_{prefix}"] = figures["median_ms"] / peer["median_ms"]
+    return figures
+
+
+@register("nmpc-acados-sqp/task-b")
+def bench_nmpc_acados_sqp(quick: bool = False) -> dict:
+    """quadx's converged SQP and acados SQP on task B, side by side.
+
+    ``nmpc-sqp/task-b``'s figures, acados' in ``baselines.acados_sqp_*``,
+    ``ratio_vs_acados_sqp`` = quadx's median over acados'.
+    """
+    return _with_acados("SQP", quick, lambda: _nmpc_task("b", quick, solver="sqp"))
+
+
+@register("rti-acados/task-b")
+def bench_rti_acados(quick: bool = False) -> dict:
+    """quadx's RTI and acados SQP-RTI on task B, side by side.
+
+    ``rti/task-b``'s figures, acados' in ``baselines.acados_sqp_rti_*``,
+    ``ratio_vs_acados_sqp_rti`` = quadx's median over acados'.
+    """
+    return _with_acados("SQP_RTI", quick, lambda: _rti_task("b", quick))

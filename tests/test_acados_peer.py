@@ -1,0 +1,148 @@
+"""acados beside quadx's NMPCs: an independent implementation reaching the same closed loop.
+
+``nmpc-acados-sqp/task-b`` and ``rti-acados/task-b`` (quick runs of task B) with the peer run
+by ``QUADX_ACADOS_PYTHON`` (``make test`` creates ``.venv-acados``; without it these tests skip
+locally and fail in CI). The peer's converged SQP must fly the closed loop of quadx's SQP and
+of IPOPT: the same optima, step after step, hence the same RMSE to 1e-8 m. Its SQP-RTI must
+fly quadx's RTI's when both solve their QPs tightly; quadx's benchmarked RTI stops HPIPM at
+1e-4 (``RTISettings.qp_tol``) and lands 6e-6 m away on the quick run: within 2e-5 m.
+Without acados the benchmarks report why, and say so in a WARNING.
+"""
+
+from __future__ import annotations
+
+import ast
+import dataclasses
+import logging
+import sys
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from quadx.bench import _acados, _acados_peer, benchmark_names
+from quadx.bench._fast_mpc import _run
+from quadx.bench._nmpc import _task
+from quadx.mpc import NMPC, RTI
+from quadx.sim import plant_step
+from quadx.tasks import TASK_B
+
+#: Equal closed loops of equal optima: RMSE agreement, m.
+SAME_OPTIMUM_M = 1e-8
+#: quadx's benchmarked RTI (HPIPM to 1e-4) against acados SQP-RTI (its QP defaults), m.
+RTI_DEFAULTS_M = 2e-5
+
+
+@pytest.fixture(scope="module")
+def peer(tool_gate, tmp_path_factory):
+    """The two benchmarks' quick records, or a skip (a failure in CI) without acados."""
+    python, why = _acados.acados_interpreter()
+    gate = tool_gate("make test creates .venv-acados; or set QUADX_ACADOS_PYTHON", "the acados peer's tests")
+    gate([] if python else [f"acados ({why})"])
+    with pytest.MonkeyPatch.context() as mp:  # the session's compile cache, as every test's
+        mp.setenv("QUADX_CACHE_DIR", str(tmp_path_factory.getbasetemp() / "quadx-cache"))
+        return {
+            "sqp": _acados.bench_nmpc_acados_sqp(quick=True),
+            "rti": _acados.bench_rti_acados(quick=True),
+        }
+
+
+def _quick_rmse(controller_of) -> float:
+    params, reference, x0, steps = _task("b", True)
+    figures, _ = _run(params, controller_of(params, reference), reference, x0, steps)
+    assert figures["failures"] == 0 and figures["fallbacks"] == 0
+    return figures["rmse_m"]
+
+
+def test_acados_sqp_flies_quadx_sqp_and_ipopt_closed_loop(peer):
+    rec = peer["sqp"]
+    base = rec["baselines"]
+    assert "acados_error" not in rec and "unavailable" not in rec
+    assert base["acados_version"].startswith("comma-deps-acados ")
+    assert base["acados_sqp_steps"] == rec["steps"] == TASK_B.quick_steps
+    assert base["acados_sqp_failures"] == 0 and rec["failures"] == 0 and rec["fallbacks"] == 0
+    ipopt = _quick_rmse(lambda p, r: NMPC(p, r, settings=TASK_B.nmpc_settings()))
+    assert abs(base["acados_sqp_rmse_m"] - rec["rmse_m"]) < SAME_OPTIMUM_M
+    assert abs(base["acados_sqp_rmse_m"] - ipopt) < SAME_OPTIMUM_M
+    assert 1 < base["acados_sqp_mean_iterations"] < 10  # converged SQPs, not one step
+    assert rec["ratio_vs_acados_sqp"] == rec["median_ms"] / base["acados_sqp_median_ms"]
+
+
+def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
+    rec = peer["rti"]
+    base = rec["baselines"]
+    assert "acados_error" not in rec and "unavailable" not in rec
+    assert base["acados_sqp_rti_steps"] == rec["steps"] == TASK_B.quick_steps
+    assert base["acados_sqp_rti_failures"] == 0 and rec["failures"] == 0 and rec["fallbacks"] == 0
+    assert base["acados_sqp_rti_mean_iterations"] == 1.0
+    assert abs(base["acados_sqp_rti_rmse_m"] - rec["rmse_m"]) < RTI_DEFAULTS_M
+    tight = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-8)
+    assert abs(base["acados_sqp_rti_rmse_m"] - _quick_rmse(lambda p, r: RTI(p, r, settings=tight))) < SAME_OPTIMUM_M
+    assert rec["ratio_vs_acados_sqp_rti"] == rec["median_ms"] / base["acados_sqp_rti_median_ms"]
+    assert "hpipm_plugin_median_ms" in base  # rti/task-b's own baselines are kept
+
+
+def test_the_peer_builds_once_per_problem(peer, tmp_path_factory):
+    python, _ = _acados.acados_interpreter()
+    problem = {**_acados.peer_problem("SQP", quick=True), "steps": 2}
+    problem["cache_dir"] = str(tmp_path_factory.getbasetemp() / "quadx-cache")
+    again = _acados.run_peer(problem, python)
+    assert again["cached"] is True  # the module's benchmark built it
+    assert again["failures"] == 0 and again["steps"] == 2
+
+
+@pytest.mark.parametrize("python", [None, sys.executable])
+def test_without_acados_the_benchmark_says_why(python, monkeypatch, caplog):
+    if python is None:
+        monkeypatch.delenv(_acados.ENV_VAR, raising=False)
+        why = "QUADX_ACADOS_PYTHON is not set"
+    else:  # the project's interpreter: CasADi 3.8, no acados
+        monkeypatch.setenv(_acados.ENV_VAR, python)
+        why = "No module named 'acados'"
+    with caplog.at_level(logging.WARNING, logger="quadx.bench._acados"):
+        rec = _acados.bench_rti_acados(quick=True)
+    assert list(rec) == ["unavailable"] and why in rec["unavailable"]
+    assert any(r.levelno == logging.WARNING and why in r.getMessage() for r in caplog.records)
+
+
+def test_a_failing_peer_is_reported_with_its_output():
+    problem = {**_acados.peer_problem("SQP", quick=True), "format": 0}
+    with pytest.raises(_acados.PeerError, match=r"(?s)exited with status 1.*this peer reads format 1"):
+        _acados.run_peer(problem, sys.executable)
+
+
+def test_the_instruction_list_rebuilds_the_step_exactly():
+    params = TASK_B.params()
+    step = plant_step(params, TASK_B.dt)
+    rebuilt = _acados_peer.rebuild_function(_acados.function_instructions(step), "rebuilt")
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        x = rng.normal(size=12) * 0.3
+        u = params.omega_h * (1 + 0.05 * rng.normal(size=4))
+        want = np.asarray(step(x, u)).ravel()
+        assert np.array_equal(np.asarray(rebuilt(x, u)).ravel(), want)
+
+
+def test_an_unknown_operation_is_refused_by_name():
+    x = ca.SX.sym("x", 2)
+    with pytest.raises(ValueError, match="OP_ERF"):
+        _acados.function_instructions(ca.Function("f", [x], [ca.erf(x)]))
+    with pytest.raises(ValueError, match="one output"):
+        _acados.function_instructions(ca.Function("g", [x], [x, x]))
+    with pytest.raises(ValueError, match="kind must be one of"):
+        _acados.peer_problem("DDP")
+
+
+def test_the_benchmarks_are_registered_apart_from_quadx_own():
+    names = benchmark_names()
+    assert {"nmpc-acados-sqp/task-b", "rti-acados/task-b"} <= set(names)
+    assert benchmark_names(["nmpc-sqp"]) == ["nmpc-sqp/task-a", "nmpc-sqp/task-b"]
+    assert benchmark_names(["rti"]) == ["rti/task-a", "rti/task-b"]
+
+
+def test_the_peer_imports_nothing_of_quadx():
+    tree = ast.parse(Path(_acados_peer.__file__).read_text())
+    imported = {a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    imported |= {n.module or "" for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)}
+    assert "casadi" in imported and not any(m.split(".")[0] == "quadx" for m in imported)
