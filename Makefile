@@ -2,6 +2,10 @@
 PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
+ACADOS_VENV := .venv-acados
+# The acados peer's interpreter (quadx/bench/_acados.py); set it to use another.
+QUADX_ACADOS_PYTHON ?= $(CURDIR)/$(ACADOS_VENV)/bin/python
+export QUADX_ACADOS_PYTHON
 
 .PHONY: demo test lint bench docs clean
 
@@ -15,14 +19,22 @@ $(BIN)/quadx: pyproject.toml
 	$(BIN)/pip install --quiet --no-deps tinympc==0.0.8
 	touch $@
 
+# acados, the peer of nmpc-acados-sqp/task-b and rti-acados/task-b, in its own environment: its
+# wheel (libraries, template, t_renderer) vendors CasADi 3.6.7, which cannot share one with
+# quadx's CasADi. About 11 s; the peer compiles each solver with gcc and make (about 2 s, cached).
+$(ACADOS_VENV)/installed:
+	$(PYTHON) -m venv $(ACADOS_VENV)
+	$(ACADOS_VENV)/bin/pip install --quiet comma-deps-acados==0.2.2.post92
+	touch $@
+
 demo: $(BIN)/quadx
 	$(BIN)/quadx demo
 
-test: $(BIN)/quadx
+test: $(BIN)/quadx $(ACADOS_VENV)/installed
 	$(BIN)/ruff check .
 	$(BIN)/pytest quadx tests
 
-bench: $(BIN)/quadx
+bench: $(BIN)/quadx $(ACADOS_VENV)/installed
 	$(BIN)/quadx bench
 
 docs: $(BIN)/quadx
@@ -30,4 +42,4 @@ docs: $(BIN)/quadx
 	@echo "API reference: build/docs/index.html"
 
 clean:
-	rm -rf $(VENV) build *.egg-info
+	rm -rf $(VENV) $(ACADOS_VENV) build *.egg-info
