@@ -66,6 +66,8 @@ def test_acados_sqp_flies_quadx_sqp_and_ipopt_closed_loop(peer):
     assert abs(base["acados_sqp_rmse_m"] - rec["rmse_m"]) < SAME_OPTIMUM_M
     assert abs(base["acados_sqp_rmse_m"] - ipopt) < SAME_OPTIMUM_M
     assert 1 < base["acados_sqp_mean_iterations"] < 10  # converged SQPs, not one step
+    assert rec["round_median_ms"] == [rec["median_ms"]]  # a quick run: one round
+    assert base["acados_sqp_round_median_ms"] == [base["acados_sqp_median_ms"]]
     assert rec["ratio_vs_acados_sqp"] == rec["median_ms"] / base["acados_sqp_median_ms"]
 
 
@@ -79,8 +81,19 @@ def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
     assert abs(base["acados_sqp_rti_rmse_m"] - rec["rmse_m"]) < RTI_DEFAULTS_M
     tight = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-8)
     assert abs(base["acados_sqp_rti_rmse_m"] - _quick_rmse(lambda p, r: RTI(p, r, settings=tight))) < SAME_OPTIMUM_M
+    assert rec["round_median_ms"] == [rec["median_ms"]]
+    assert base["acados_sqp_rti_round_median_ms"] == [base["acados_sqp_rti_median_ms"]]
     assert rec["ratio_vs_acados_sqp_rti"] == rec["median_ms"] / base["acados_sqp_rti_median_ms"]
     assert "hpipm_plugin_median_ms" in base  # rti/task-b's own baselines are kept
+
+
+def test_the_ratio_is_the_median_over_rounds(peer, monkeypatch):
+    monkeypatch.setattr(_acados, "QUICK_ROUNDS", 3)
+    rec = _acados.bench_nmpc_acados_sqp(quick=True)
+    ours, theirs = rec["round_median_ms"], rec["baselines"]["acados_sqp_round_median_ms"]
+    assert len(ours) == len(theirs) == 3 and ours[0] == rec["median_ms"]
+    assert theirs[0] == rec["baselines"]["acados_sqp_median_ms"] and all(t > 0 for t in theirs)
+    assert rec["ratio_vs_acados_sqp"] == np.median(ours) / np.median(theirs)
 
 
 def test_the_peer_builds_once_per_problem(peer, tmp_path_factory):

@@ -7,7 +7,11 @@ right after it acados on the identical problem and steps (SQP, or SQP-RTI with b
 subprocess (acados comes with its own CasADi, which cannot share a process with quadx's).
 The top-level figures are quadx's; acados' are ``baselines.acados_sqp_*`` or
 ``baselines.acados_sqp_rti_*``, and ``ratio_vs_acados_sqp`` / ``ratio_vs_acados_sqp_rti`` is
-quadx's median solve time over acados' (same run, same machine load).
+quadx's median solve time over acados': in a full run the median over :data:`ROUNDS` rounds,
+quadx's closed loop then acados' in each (``round_median_ms`` and
+``baselines.acados_*_round_median_ms``; the other figures are round 1's), so that a burst of
+load from other jobs spoils one round and not the ratio; a quick run has
+:data:`QUICK_ROUNDS`.
 
 The problem file (:func:`peer_problem`) holds the prediction step and the plant's step as
 CasADi instructions (:func:`function_instructions`), the weights, rotor bounds, start and the
@@ -23,11 +27,13 @@ output.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -36,11 +42,11 @@ import numpy as np
 
 from quadx.bench import _acados_peer
 from quadx.bench._fast_mpc import _rti_task
-from quadx.bench._nmpc import _nmpc_task
+from quadx.bench._nmpc import _figures, _nmpc_task, _task
 from quadx.bench._registry import register
 from quadx.compile_cache import cache_dir
 from quadx.model import build_model, fold_params, make_step
-from quadx.mpc import sample_reference
+from quadx.mpc import NMPC, RTI, sample_reference
 from quadx.sim import plant_step
 from quadx.tasks import TASK_B
 
@@ -220,22 +226,43 @@ _PEER_FIGURES = (
 )
 
 
-def _with_acados(kind: str, quick: bool, quadx_figures) -> dict[str, Any]:
+#: Rounds of the ratio (full runs): quadx and acados in turn, so that a load spike hits one round.
+ROUNDS = 3
+#: Rounds of a quick run.
+QUICK_ROUNDS = 1
+
+
+def _with_acados(kind: str, quick: bool, record: Callable[[], dict], controller: Callable[[], Any]) -> dict[str, Any]:
+    """``record()``'s figures, acados' beside them and the ratio over :data:`ROUNDS` rounds.
+
+    Round 1 is ``record()`` (quadx's benchmark) then the peer; each further round flies
+    ``controller()``'s closed loop again and then the peer. ``ratio_vs_<prefix>`` is the median
+    of quadx's round medians over the median of acados'.
+    """
     python, why = acados_interpreter()
     if python is None:
         log.warning("acados peer unavailable: %s", why)
         return {"unavailable": why}
-    figures = quadx_figures()
+    figures = record()
     prefix = "acados_sqp" if kind == "SQP" else "acados_sqp_rti"
+    problem = peer_problem(kind, quick)
+    params, reference, x0, steps = _task("b", quick)
+    ours, theirs = [figures["median_ms"]], []
     try:
-        peer = run_peer(peer_problem(kind, quick), python)
+        for r in range(QUICK_ROUNDS if quick else ROUNDS):
+            if r:
+                ours.append(_figures(params, controller(), reference, x0, steps)["median_ms"])
+            theirs.append(run_peer(problem, python))
     except PeerError as exc:
         log.warning("acados peer failed: %s", exc)
         return {**figures, "acados_error": str(exc)}
+    peer = theirs[0]
     baselines = figures.setdefault("baselines", {})
     baselines.update({f"{prefix}_{k}": peer[k] for k in _PEER_FIGURES})
+    baselines[f"{prefix}_round_median_ms"] = [p["median_ms"] for p in theirs]
     baselines.update(acados_version=peer["acados_version"], acados_casadi_version=peer["casadi_version"])
-    figures[f"ratio_vs_{prefix}"] = figures["median_ms"] / peer["median_ms"]
+    figures["round_median_ms"] = ours
+    figures[f"ratio_vs_{prefix}"] = float(np.median(ours) / np.median(baselines[f"{prefix}_round_median_ms"]))
     return figures
 
 
@@ -244,9 +271,15 @@ def bench_nmpc_acados_sqp(quick: bool = False) -> dict:
     """quadx's converged SQP and acados SQP on task B, side by side.
 
     ``nmpc-sqp/task-b``'s figures, acados' in ``baselines.acados_sqp_*``,
-    ``ratio_vs_acados_sqp`` = quadx's median over acados'.
+    ``ratio_vs_acados_sqp`` = quadx's median over acados' (:func:`_with_acados`).
     """
-    return _with_acados("SQP", quick, lambda: _nmpc_task("b", quick, solver="sqp"))
+    settings = dataclasses.replace(TASK_B.nmpc_settings(), solver="sqp")
+    return _with_acados(
+        "SQP",
+        quick,
+        lambda: _nmpc_task("b", quick, solver="sqp"),
+        lambda: NMPC(TASK_B.params(), TASK_B.reference(), settings=settings, fallback="lqr"),
+    )
 
 
 @register("rti-acados/task-b")
@@ -254,6 +287,11 @@ def bench_rti_acados(quick: bool = False) -> dict:
     """quadx's RTI and acados SQP-RTI on task B, side by side.
 
     ``rti/task-b``'s figures, acados' in ``baselines.acados_sqp_rti_*``,
-    ``ratio_vs_acados_sqp_rti`` = quadx's median over acados'.
+    ``ratio_vs_acados_sqp_rti`` = quadx's median over acados' (:func:`_with_acados`).
     """
-    return _with_acados("SQP_RTI", quick, lambda: _rti_task("b", quick))
+    return _with_acados(
+        "SQP_RTI",
+        quick,
+        lambda: _rti_task("b", quick),
+        lambda: RTI(TASK_B.params(), TASK_B.reference(), settings=TASK_B.rti_settings(), fallback="lqr"),
+    )
