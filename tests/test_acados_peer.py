@@ -2,11 +2,12 @@
 
 ``nmpc-acados-sqp/task-b`` and ``rti-acados/task-b`` (quick runs of task B) with the peer run
 by ``QUADX_ACADOS_PYTHON`` (``make test`` creates ``.venv-acados``; without it these tests skip
-locally and fail in CI). The peer's converged SQP must fly the closed loop of quadx's SQP and
-of IPOPT: the same optima, step after step, hence the same RMSE to 1e-8 m. Its SQP-RTI must
-fly quadx's RTI's when both solve their QPs tightly; quadx's benchmarked RTI stops HPIPM at
-1e-4 (``RTISettings.qp_tol``) and lands 6e-6 m away on the quick run: within 2e-5 m.
-Without acados the benchmarks report why, and say so in a WARNING.
+locally and fail in CI). acados runs at its own QP settings and at quadx's (``_same_qp``).
+Its converged SQP must fly the closed loop of quadx's SQP and of IPOPT: the same optima, step
+after step, hence the same RMSE to 1e-8 m. Its SQP-RTI must fly quadx's RTI's when both solve
+their QPs tightly (to 1e-8 m); quadx's benchmarked RTI stops HPIPM at 1e-4
+(``RTISettings.qp_tol``) and lands 6e-6 m away on the quick run: within 2e-5 m. Without
+acados the benchmarks report why, and say so in a WARNING.
 """
 
 from __future__ import annotations
@@ -60,30 +61,36 @@ def test_acados_sqp_flies_quadx_sqp_and_ipopt_closed_loop(peer):
     base = rec["baselines"]
     assert "acados_error" not in rec and "unavailable" not in rec
     assert base["acados_version"].startswith("comma-deps-acados ")
-    assert base["acados_sqp_steps"] == rec["steps"] == TASK_B.quick_steps
-    assert base["acados_sqp_failures"] == 0 and rec["failures"] == 0 and rec["fallbacks"] == 0
+    assert rec["failures"] == 0 and rec["fallbacks"] == 0
     ipopt = _quick_rmse(lambda p, r: NMPC(p, r, settings=TASK_B.nmpc_settings()))
-    assert abs(base["acados_sqp_rmse_m"] - rec["rmse_m"]) < SAME_OPTIMUM_M
-    assert abs(base["acados_sqp_rmse_m"] - ipopt) < SAME_OPTIMUM_M
-    assert 1 < base["acados_sqp_mean_iterations"] < 10  # converged SQPs, not one step
-    assert rec["round_median_ms"] == [rec["median_ms"]]  # a quick run: one round
-    assert base["acados_sqp_round_median_ms"] == [base["acados_sqp_median_ms"]]
-    assert rec["ratio_vs_acados_sqp"] == rec["median_ms"] / base["acados_sqp_median_ms"]
+    for prefix in ("acados_sqp", "acados_sqp_same_qp"):  # acados' QP settings, then quadx's
+        assert base[f"{prefix}_steps"] == rec["steps"] == TASK_B.quick_steps
+        assert base[f"{prefix}_failures"] == 0
+        assert abs(base[f"{prefix}_rmse_m"] - rec["rmse_m"]) < SAME_OPTIMUM_M
+        assert abs(base[f"{prefix}_rmse_m"] - ipopt) < SAME_OPTIMUM_M
+        assert 1 < base[f"{prefix}_mean_iterations"] < 10  # converged SQPs, not one step
+        assert rec["round_median_ms"] == [rec["median_ms"]]  # a quick run: one round
+        assert base[f"{prefix}_round_median_ms"] == [base[f"{prefix}_median_ms"]]
+        assert rec[f"ratio_vs_{prefix}"] == rec["median_ms"] / base[f"{prefix}_median_ms"]
 
 
 def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
     rec = peer["rti"]
     base = rec["baselines"]
     assert "acados_error" not in rec and "unavailable" not in rec
-    assert base["acados_sqp_rti_steps"] == rec["steps"] == TASK_B.quick_steps
-    assert base["acados_sqp_rti_failures"] == 0 and rec["failures"] == 0 and rec["fallbacks"] == 0
-    assert base["acados_sqp_rti_mean_iterations"] == 1.0
-    assert abs(base["acados_sqp_rti_rmse_m"] - rec["rmse_m"]) < RTI_DEFAULTS_M
+    assert rec["failures"] == 0 and rec["fallbacks"] == 0
     tight = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-8)
-    assert abs(base["acados_sqp_rti_rmse_m"] - _quick_rmse(lambda p, r: RTI(p, r, settings=tight))) < SAME_OPTIMUM_M
-    assert rec["round_median_ms"] == [rec["median_ms"]]
-    assert base["acados_sqp_rti_round_median_ms"] == [base["acados_sqp_rti_median_ms"]]
-    assert rec["ratio_vs_acados_sqp_rti"] == rec["median_ms"] / base["acados_sqp_rti_median_ms"]
+    tight_rmse = _quick_rmse(lambda p, r: RTI(p, r, settings=tight))
+    assert abs(base["acados_sqp_rti_rmse_m"] - tight_rmse) < SAME_OPTIMUM_M  # both QPs solved tightly
+    for prefix in ("acados_sqp_rti", "acados_sqp_rti_same_qp"):
+        assert base[f"{prefix}_steps"] == rec["steps"] == TASK_B.quick_steps
+        assert base[f"{prefix}_failures"] == 0 and base[f"{prefix}_mean_iterations"] == 1.0
+        assert abs(base[f"{prefix}_rmse_m"] - rec["rmse_m"]) < RTI_DEFAULTS_M
+        assert rec["round_median_ms"] == [rec["median_ms"]]
+        assert base[f"{prefix}_round_median_ms"] == [base[f"{prefix}_median_ms"]]
+        assert rec[f"ratio_vs_{prefix}"] == rec["median_ms"] / base[f"{prefix}_median_ms"]
+    # quadx's QP settings (HPIPM to 1e-4): the QPs stop early, about 2 iterations where acados' take 3.
+    assert base["acados_sqp_rti_same_qp_mean_qp_iterations"] < base["acados_sqp_rti_mean_qp_iterations"]
     assert "hpipm_plugin_median_ms" in base  # rti/task-b's own baselines are kept
 
 
@@ -94,6 +101,8 @@ def test_the_ratio_is_the_median_over_rounds(peer, monkeypatch):
     assert len(ours) == len(theirs) == 3 and ours[0] == rec["median_ms"]
     assert theirs[0] == rec["baselines"]["acados_sqp_median_ms"] and all(t > 0 for t in theirs)
     assert rec["ratio_vs_acados_sqp"] == np.median(ours) / np.median(theirs)
+    same = rec["baselines"]["acados_sqp_same_qp_round_median_ms"]
+    assert len(same) == 3 and rec["ratio_vs_acados_sqp_same_qp"] == np.median(ours) / np.median(same)
 
 
 def test_the_peer_builds_once_per_problem(peer, tmp_path_factory):
@@ -145,6 +154,13 @@ def test_an_unknown_operation_is_refused_by_name():
         _acados.function_instructions(ca.Function("g", [x], [x, x]))
     with pytest.raises(ValueError, match="kind must be one of"):
         _acados.peer_problem("DDP")
+
+
+def test_the_peer_refuses_an_option_it_does_not_set():
+    problem = _acados.peer_problem("SQP", quick=True)
+    problem["solver_options"] = {**problem["solver_options"], "qp_solver": "FULL_CONDENSING_QPOASES"}
+    with pytest.raises(_acados.PeerError, match=r"solver_options \['qp_solver'\] are not ones the peer sets"):
+        _acados.run_peer(problem, sys.executable)
 
 
 def test_the_benchmarks_are_registered_apart_from_quadx_own():

@@ -5,13 +5,16 @@ Gauss-Newton SQP to convergence; ``rti/task-b``: the RTI, with that benchmark's 
 right after it acados on the identical problem and steps (SQP, or SQP-RTI with both phases):
 :mod:`quadx.bench._acados_peer`, run by the interpreter named by ``QUADX_ACADOS_PYTHON`` in a
 subprocess (acados comes with its own CasADi, which cannot share a process with quadx's).
-The top-level figures are quadx's; acados' are ``baselines.acados_sqp_*`` or
-``baselines.acados_sqp_rti_*``, and ``ratio_vs_acados_sqp`` / ``ratio_vs_acados_sqp_rti`` is
-quadx's median solve time over acados': in a full run the median over :data:`ROUNDS` rounds,
-quadx's closed loop then acados' in each (``round_median_ms`` and
-``baselines.acados_*_round_median_ms``; the other figures are round 1's), so that a burst of
-load from other jobs spoils one round and not the ratio; a quick run has
-:data:`QUICK_ROUNDS`.
+acados runs twice: at its settings (HPIPM's ``BALANCE`` mode and default tolerances; the SQP
+to 1e-6 with QPs to 1e-8) and with the QP settings of quadx's solver (HPIPM's mode,
+tolerance, iteration limit, warm start: ``_same_qp``), the like-for-like pair.
+The top-level figures are quadx's; acados' are ``baselines.acados_sqp[_same_qp]_*`` or
+``baselines.acados_sqp_rti[_same_qp]_*``; ``ratio_vs_acados_sqp[_same_qp]`` and
+``ratio_vs_acados_sqp_rti[_same_qp]`` are quadx's median solve time over acados'. In a full
+run that is the median over :data:`ROUNDS` rounds, quadx's closed loop then acados' in each
+(``round_median_ms``, ``baselines.acados_*_round_median_ms``; the other figures are round
+1's), so that a burst of load from other jobs spoils one round and not the ratio; a quick run
+has :data:`QUICK_ROUNDS`.
 
 The problem file (:func:`peer_problem`) holds the prediction step and the plant's step as
 CasADi instructions (:func:`function_instructions`), the weights, rotor bounds, start and the
@@ -105,15 +108,20 @@ def function_instructions(fn: ca.Function) -> dict:
     return {"sizes_in": sizes_in, "size_out": fn.size1_out(0), "instructions": instructions}
 
 
-def peer_problem(kind: str, quick: bool = False) -> dict:
+def peer_problem(kind: str, quick: bool = False, *, same_qp: bool = False) -> dict:
     """Task B's MPC problem and closed loop, for the acados peer.
 
     Parameters
     ----------
     kind : {"SQP", "SQP_RTI"}
-        acados' solver.
+        acados' solver. The SQP to the NMPC's ``tol`` (1e-6) with QPs to ``tol`` / 100 and
+        ``max_iter`` iterations; the SQP-RTI at acados' defaults.
     quick : bool
         The smoke-sized run's steps.
+    same_qp : bool
+        Solve the QPs as quadx's solver of that kind does instead: HPIPM's mode, tolerance,
+        iteration limit (and, for the RTI, warm start) of ``NMPCSettings.sqp_*`` or of
+        :class:`quadx.mpc.RTISettings`.
 
     Returns
     -------
@@ -122,8 +130,17 @@ def peer_problem(kind: str, quick: bool = False) -> dict:
     """
     if kind not in _acados_peer.KINDS:
         raise ValueError(f"kind must be one of {_acados_peer.KINDS}, got {kind!r}")
-    params, settings = TASK_B.params(), TASK_B.nmpc_settings()
+    params, settings, rti = TASK_B.params(), TASK_B.nmpc_settings(), TASK_B.rti_settings()
     N, dt, steps = settings.N, settings.dt, TASK_B.n_steps(quick)
+    options: dict[str, Any] = {}
+    if kind == "SQP":
+        options.update(tol=settings.tol, qp_tol=settings.tol * 1e-2, nlp_solver_max_iter=settings.max_iter)
+        if same_qp:
+            options.update(qp_tol=settings.sqp_qp_tol, qp_solver_iter_max=settings.sqp_qp_max_iter)
+            options.update(hpipm_mode=settings.sqp_hpipm_mode.upper())
+    elif same_qp:
+        options.update(qp_tol=rti.qp_tol, qp_solver_iter_max=rti.qp_max_iter, hpipm_mode=rti.hpipm_mode.upper())
+        options.update(qp_solver_warm_start=int(rti.qp_warm_start))
     model = build_model(params)
     step = fold_params(make_step(model.f, dt, "rk4", settings.substeps), model.p, name="step")
     plant = plant_step(params, dt)
@@ -154,9 +171,7 @@ def peer_problem(kind: str, quick: bool = False) -> dict:
         "x0": x0.tolist(),
         "reference": np.asarray(reference).tolist(),
         "steps": steps,
-        "tol": settings.tol,
-        "qp_tol": settings.tol * 1e-2,
-        "max_iter": settings.max_iter,
+        "solver_options": options,
         "cache_dir": str(cache_dir()),
     }
 
@@ -233,36 +248,41 @@ QUICK_ROUNDS = 1
 
 
 def _with_acados(kind: str, quick: bool, record: Callable[[], dict], controller: Callable[[], Any]) -> dict[str, Any]:
-    """``record()``'s figures, acados' beside them and the ratio over :data:`ROUNDS` rounds.
+    """``record()``'s figures, acados' beside them and the ratios over :data:`ROUNDS` rounds.
 
-    Round 1 is ``record()`` (quadx's benchmark) then the peer; each further round flies
-    ``controller()``'s closed loop again and then the peer. ``ratio_vs_<prefix>`` is the median
-    of quadx's round medians over the median of acados'.
+    Round 1 is ``record()`` (quadx's benchmark), then the peer at its settings
+    (``<prefix>_*``), then the peer with quadx's QP settings (``<prefix>_same_qp_*``,
+    :func:`peer_problem`); each further round flies ``controller()``'s closed loop again and
+    then both peers. ``ratio_vs_<prefix>[_same_qp]`` is the median of quadx's round medians over
+    the median of the peer's.
     """
     python, why = acados_interpreter()
     if python is None:
         log.warning("acados peer unavailable: %s", why)
         return {"unavailable": why}
     figures = record()
-    prefix = "acados_sqp" if kind == "SQP" else "acados_sqp_rti"
-    problem = peer_problem(kind, quick)
+    base = "acados_sqp" if kind == "SQP" else "acados_sqp_rti"
+    problems = {base: peer_problem(kind, quick), f"{base}_same_qp": peer_problem(kind, quick, same_qp=True)}
     params, reference, x0, steps = _task("b", quick)
-    ours, theirs = [figures["median_ms"]], []
+    ours: list[float] = [figures["median_ms"]]
+    theirs: dict[str, list[dict]] = {prefix: [] for prefix in problems}
     try:
         for r in range(QUICK_ROUNDS if quick else ROUNDS):
             if r:
                 ours.append(_figures(params, controller(), reference, x0, steps)["median_ms"])
-            theirs.append(run_peer(problem, python))
+            for prefix, problem in problems.items():
+                theirs[prefix].append(run_peer(problem, python))
     except PeerError as exc:
         log.warning("acados peer failed: %s", exc)
         return {**figures, "acados_error": str(exc)}
-    peer = theirs[0]
-    baselines = figures.setdefault("baselines", {})
-    baselines.update({f"{prefix}_{k}": peer[k] for k in _PEER_FIGURES})
-    baselines[f"{prefix}_round_median_ms"] = [p["median_ms"] for p in theirs]
-    baselines.update(acados_version=peer["acados_version"], acados_casadi_version=peer["casadi_version"])
     figures["round_median_ms"] = ours
-    figures[f"ratio_vs_{prefix}"] = float(np.median(ours) / np.median(baselines[f"{prefix}_round_median_ms"]))
+    baselines = figures.setdefault("baselines", {})
+    for prefix, runs in theirs.items():
+        baselines.update({f"{prefix}_{k}": runs[0][k] for k in _PEER_FIGURES})
+        baselines[f"{prefix}_round_median_ms"] = rounds = [run["median_ms"] for run in runs]
+        figures[f"ratio_vs_{prefix}"] = float(np.median(ours) / np.median(rounds))
+    peer = theirs[base][0]
+    baselines.update(acados_version=peer["acados_version"], acados_casadi_version=peer["casadi_version"])
     return figures
 
 
@@ -270,8 +290,9 @@ def _with_acados(kind: str, quick: bool, record: Callable[[], dict], controller:
 def bench_nmpc_acados_sqp(quick: bool = False) -> dict:
     """quadx's converged SQP and acados SQP on task B, side by side.
 
-    ``nmpc-sqp/task-b``'s figures, acados' in ``baselines.acados_sqp_*``,
-    ``ratio_vs_acados_sqp`` = quadx's median over acados' (:func:`_with_acados`).
+    ``nmpc-sqp/task-b``'s figures, acados' in ``baselines.acados_sqp_*`` and
+    ``baselines.acados_sqp_same_qp_*``, ``ratio_vs_acados_sqp`` and
+    ``ratio_vs_acados_sqp_same_qp`` = quadx's median over acados' (:func:`_with_acados`).
     """
     settings = dataclasses.replace(TASK_B.nmpc_settings(), solver="sqp")
     return _with_acados(
@@ -286,8 +307,9 @@ def bench_nmpc_acados_sqp(quick: bool = False) -> dict:
 def bench_rti_acados(quick: bool = False) -> dict:
     """quadx's RTI and acados SQP-RTI on task B, side by side.
 
-    ``rti/task-b``'s figures, acados' in ``baselines.acados_sqp_rti_*``,
-    ``ratio_vs_acados_sqp_rti`` = quadx's median over acados' (:func:`_with_acados`).
+    ``rti/task-b``'s figures, acados' in ``baselines.acados_sqp_rti_*`` and
+    ``baselines.acados_sqp_rti_same_qp_*``, ``ratio_vs_acados_sqp_rti`` and
+    ``ratio_vs_acados_sqp_rti_same_qp`` = quadx's median over acados' (:func:`_with_acados`).
     """
     return _with_acados(
         "SQP_RTI",

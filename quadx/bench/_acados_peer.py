@@ -12,17 +12,18 @@ instructions (:func:`rebuild_function`; a serialised Function does not load acro
 versions: 3.8 writes a format 3.6 refuses), ``dt`` (s), ``N``, the weights ``Q``, ``R``, ``Q_e``,
 the rotor bounds ``u_min``, ``u_max`` and the hover input ``u_ref`` (rad/s), the start ``x0``,
 the reference sampled at ``i dt`` for ``i = 0 .. steps + N`` (12 states each), ``steps``, the
-solver ``kind`` (:data:`KINDS`), the SQP's ``tol`` and ``qp_tol``, ``max_iter``, an optional
-``cache_dir`` for the built solver, and a ``check`` sample (``x``, ``u`` and quadx's
+solver ``kind`` (:data:`KINDS`), ``solver_options`` (acados ``solver_options`` fields set
+after the ones below, of :data:`SOLVER_OPTIONS`: the SQP's ``tol``, ``qp_tol`` and so on),
+an optional ``cache_dir`` for the built solver, and a ``check`` sample (``x``, ``u`` and quadx's
 ``step`` and ``plant`` of them) that the rebuilt Functions must reproduce.
 
 The problem given to acados is the MPC's: stage cost (x - x_ref)' Q (x - x_ref) +
 (u - u_ref)' R (u - u_ref) as ``LINEAR_LS`` with ``W = blockdiag(Q, R) / dt`` (acados scales
 the stage cost by the time step, not the terminal one), terminal cost with ``W_e = Q_e``, the
 step as ``disc_dyn_expr``, rotor bounds as ``lbu``/``ubu``, ``GAUSS_NEWTON`` Hessian,
-``PARTIAL_CONDENSING_HPIPM`` with ``qp_solver_cond_N = N``. ``SQP`` iterates to ``tol`` (QPs to
-``qp_tol``); ``SQP_RTI`` runs both phases per step (preparation, then the feedback once x0 is
-set), at acados' defaults otherwise. Between steps states and inputs are shifted by one
+``PARTIAL_CONDENSING_HPIPM`` with ``qp_solver_cond_N = N``, then ``solver_options``; acados'
+defaults otherwise. ``SQP`` iterates to ``tol``; ``SQP_RTI`` runs both phases per step
+(preparation, then the feedback once x0 is set). Between steps states and inputs are shifted by one
 interval, the last input repeated and the last state propagated by the step; the first step
 starts from every state ``x0`` and every input ``u_ref``. Each step is timed around
 ``solve()`` (both phases for the RTI).
@@ -53,12 +54,16 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-__all__ = ["FORMAT", "KINDS", "SUPPORTED_OPS", "main", "rebuild_function"]
+__all__ = ["FORMAT", "KINDS", "SOLVER_OPTIONS", "SUPPORTED_OPS", "main", "rebuild_function"]
 
 #: Version of the problem file's layout.
 FORMAT = 1
 #: The solver kinds, acados' ``nlp_solver_type`` names.
 KINDS = ("SQP", "SQP_RTI")
+#: The acados ``solver_options`` a problem may set.
+SOLVER_OPTIONS = frozenset(
+    {"tol", "qp_tol", "nlp_solver_max_iter", "hpipm_mode", "qp_solver_warm_start", "qp_solver_iter_max"}
+)
 
 _UNARY: dict[str, Callable[[Any], Any]] = {
     "OP_ASSIGN": lambda a: a,
@@ -201,15 +206,15 @@ def _make_ocp(problem: dict, step: ca.Function):
     so.qp_solver = "PARTIAL_CONDENSING_HPIPM"
     so.qp_solver_cond_N = N
     so.nlp_solver_type = kind
-    if kind == "SQP":
-        so.tol, so.qp_tol, so.nlp_solver_max_iter = problem["tol"], problem["qp_tol"], int(problem["max_iter"])
     so.print_level = 0
+    for name, value in problem["solver_options"].items():
+        setattr(so, name, value)
     return at, ocp
 
 
 def _solver_key(problem: dict) -> str:
     """Hash of what the built solver depends on."""
-    fields = ("kind", "step", "N", "dt", "Q", "R", "Q_e", "u_min", "u_max", "u_ref", "tol", "qp_tol", "max_iter")
+    fields = ("kind", "step", "N", "dt", "Q", "R", "Q_e", "u_min", "u_max", "u_ref", "solver_options")
     text = json.dumps({k: problem[k] for k in fields}, sort_keys=True)
     text += acados_version() + ca.__version__ + sys.executable
     return hashlib.sha256(text.encode()).hexdigest()[:20]
@@ -328,6 +333,9 @@ def _check(problem: dict) -> None:
         raise ValueError(f"problem format {problem.get('format')!r}, this peer reads format {FORMAT}")
     if problem.get("kind") not in KINDS:
         raise ValueError(f"problem kind must be one of {KINDS}, got {problem.get('kind')!r}")
+    unknown = sorted(set(problem["solver_options"]) - SOLVER_OPTIONS)
+    if unknown:
+        raise ValueError(f"solver_options {unknown} are not ones the peer sets (it sets {sorted(SOLVER_OPTIONS)})")
     N, steps = int(problem["N"]), int(problem["steps"])
     got = len(problem["reference"])
     if got < steps + N + 1:
