@@ -85,6 +85,7 @@ def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
     for prefix in ("acados_sqp_rti", "acados_sqp_rti_same_qp"):
         assert base[f"{prefix}_steps"] == rec["steps"] == TASK_B.quick_steps
         assert base[f"{prefix}_failures"] == 0 and base[f"{prefix}_mean_iterations"] == 1.0
+        assert base[f"{prefix}_prepare_median_ms"] + base[f"{prefix}_feedback_median_ms"] > 0
         assert abs(base[f"{prefix}_rmse_m"] - rec["rmse_m"]) < RTI_DEFAULTS_M
         assert rec["round_median_ms"] == [rec["median_ms"]]
         assert base[f"{prefix}_round_median_ms"] == [base[f"{prefix}_median_ms"]]
@@ -94,15 +95,15 @@ def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
     assert "hpipm_plugin_median_ms" in base  # rti/task-b's own baselines are kept
 
 
-def test_the_ratio_is_the_median_over_rounds(peer, monkeypatch):
+def test_the_ratio_is_of_the_best_rounds(peer, monkeypatch):
     monkeypatch.setattr(_acados, "QUICK_ROUNDS", 3)
     rec = _acados.bench_nmpc_acados_sqp(quick=True)
     ours, theirs = rec["round_median_ms"], rec["baselines"]["acados_sqp_round_median_ms"]
     assert len(ours) == len(theirs) == 3 and ours[0] == rec["median_ms"]
     assert theirs[0] == rec["baselines"]["acados_sqp_median_ms"] and all(t > 0 for t in theirs)
-    assert rec["ratio_vs_acados_sqp"] == np.median(ours) / np.median(theirs)
+    assert rec["ratio_vs_acados_sqp"] == min(ours) / min(theirs)
     same = rec["baselines"]["acados_sqp_same_qp_round_median_ms"]
-    assert len(same) == 3 and rec["ratio_vs_acados_sqp_same_qp"] == np.median(ours) / np.median(same)
+    assert len(same) == 3 and rec["ratio_vs_acados_sqp_same_qp"] == min(ours) / min(same)
 
 
 def test_the_peer_builds_once_per_problem(peer, tmp_path_factory):

@@ -11,9 +11,9 @@ tolerance, iteration limit, warm start: ``_same_qp``), the like-for-like pair.
 The top-level figures are quadx's; acados' are ``baselines.acados_sqp[_same_qp]_*`` or
 ``baselines.acados_sqp_rti[_same_qp]_*``; ``ratio_vs_acados_sqp[_same_qp]`` and
 ``ratio_vs_acados_sqp_rti[_same_qp]`` are quadx's median solve time over acados'. In a full
-run that is the median over :data:`ROUNDS` rounds, quadx's closed loop then acados' in each
-(``round_median_ms``, ``baselines.acados_*_round_median_ms``; the other figures are round
-1's), so that a burst of load from other jobs spoils one round and not the ratio; a quick run
+run each side's best of :data:`ROUNDS` rounds counts, quadx's closed loop then acados' in
+each (``round_median_ms``, ``baselines.acados_*_round_median_ms``; the other figures are
+round 1's), so that bursts of load from other jobs spoil rounds and not the ratio; a quick run
 has :data:`QUICK_ROUNDS`.
 
 The problem file (:func:`peer_problem`) holds the prediction step and the plant's step as
@@ -225,11 +225,13 @@ def run_peer(problem: dict, python: str) -> dict:
         return _peer_command(python, str(path), timeout=PEER_TIMEOUT_S)
 
 
-#: Peer figures copied into ``baselines`` (prefixed ``acados_sqp_`` or ``acados_sqp_rti_``).
+#: Peer figures copied into ``baselines`` (prefixed ``acados_sqp_`` or ``acados_sqp_rti_``), those it has.
 _PEER_FIGURES = (
     "median_ms",
     "p90_ms",
     "max_ms",
+    "prepare_median_ms",
+    "feedback_median_ms",
     "time_tot_median_ms",
     "mean_iterations",
     "mean_qp_iterations",
@@ -241,8 +243,8 @@ _PEER_FIGURES = (
 )
 
 
-#: Rounds of the ratio (full runs): quadx and acados in turn, so that a load spike hits one round.
-ROUNDS = 3
+#: Rounds of the ratio (full runs): quadx and acados in turn; the best of each counts.
+ROUNDS = 5
 #: Rounds of a quick run.
 QUICK_ROUNDS = 1
 
@@ -253,8 +255,9 @@ def _with_acados(kind: str, quick: bool, record: Callable[[], dict], controller:
     Round 1 is ``record()`` (quadx's benchmark), then the peer at its settings
     (``<prefix>_*``), then the peer with quadx's QP settings (``<prefix>_same_qp_*``,
     :func:`peer_problem`); each further round flies ``controller()``'s closed loop again and
-    then both peers. ``ratio_vs_<prefix>[_same_qp]`` is the median of quadx's round medians over
-    the median of the peer's.
+    then both peers. ``ratio_vs_<prefix>[_same_qp]`` is quadx's best round (the least median)
+    over the peer's best, as :func:`quadx.bench.best_time` counts: load from other jobs only
+    ever slows a round down.
     """
     python, why = acados_interpreter()
     if python is None:
@@ -278,9 +281,9 @@ def _with_acados(kind: str, quick: bool, record: Callable[[], dict], controller:
     figures["round_median_ms"] = ours
     baselines = figures.setdefault("baselines", {})
     for prefix, runs in theirs.items():
-        baselines.update({f"{prefix}_{k}": runs[0][k] for k in _PEER_FIGURES})
+        baselines.update({f"{prefix}_{k}": runs[0][k] for k in _PEER_FIGURES if k in runs[0]})
         baselines[f"{prefix}_round_median_ms"] = rounds = [run["median_ms"] for run in runs]
-        figures[f"ratio_vs_{prefix}"] = float(np.median(ours) / np.median(rounds))
+        figures[f"ratio_vs_{prefix}"] = min(ours) / min(rounds)
     peer = theirs[base][0]
     baselines.update(acados_version=peer["acados_version"], acados_casadi_version=peer["casadi_version"])
     return figures

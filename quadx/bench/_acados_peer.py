@@ -26,10 +26,12 @@ defaults otherwise. ``SQP`` iterates to ``tol``; ``SQP_RTI`` runs both phases pe
 (preparation, then the feedback once x0 is set). Between steps states and inputs are shifted by one
 interval, the last input repeated and the last state propagated by the step; the first step
 starts from every state ``x0`` and every input ``u_ref``. Each step is timed around
-``solve()`` (both phases for the RTI).
+``solve()`` (for the RTI: both phases, and x0 set between them).
 
 ``result.json``: ``kind``, ``acados_version``, ``casadi_version``, ``median_ms``, ``p90_ms``,
-``max_ms`` (per closed-loop step), ``time_tot_median_ms`` (acados' own timer),
+``max_ms`` (per closed-loop step), for the RTI ``prepare_median_ms`` and
+``feedback_median_ms`` (its phases: preparation; x0 set and the QP solved),
+``time_tot_median_ms`` (acados' own timer, both phases),
 ``mean_iterations`` (SQP iterations; 1 for the RTI), ``mean_qp_iterations``, ``rmse_m``
 (position RMSE over steps 1 .. steps against the reference at ``k dt``, m), ``failures``
 (steps whose status is not 0), ``steps``, ``build_s`` and ``cached`` (the solver's build).
@@ -60,6 +62,8 @@ __all__ = ["FORMAT", "KINDS", "SOLVER_OPTIONS", "SUPPORTED_OPS", "main", "rebuil
 FORMAT = 1
 #: The solver kinds, acados' ``nlp_solver_type`` names.
 KINDS = ("SQP", "SQP_RTI")
+#: acados' status "ready": what the first preparation phase returns (nothing solved yet).
+_ACADOS_READY = 5
 #: The acados ``solver_options`` a problem may set.
 SOLVER_OPTIONS = frozenset(
     {"tol", "qp_tol", "nlp_solver_max_iter", "hpipm_mode", "qp_solver_warm_start", "qp_solver_iter_max"}
@@ -281,27 +285,34 @@ def fly(problem: dict, solver: Any, step: ca.Function, plant: ca.Function) -> di
         solver.set(j, "u", u_ref)
     solver.set(N, "x", x)
     X, times, acados_times, iterations, qp_iterations, status = [x], [], [], [], [], []
+    phases: tuple[list[float], list[float]] = ([], [])  # the RTI's wall times per phase, s
     for k in range(steps):
         for j in range(N):
             solver.set(j, "yref", np.r_[ref[k + j], u_ref])
         solver.set(N, "yref", ref[k + N])
-        if kind == "SQP_RTI":
+        prepared, prepare_s, prepare_status = 0.0, 0.0, 0
+        if kind == "SQP_RTI":  # the preparation's time read between the phases, outside the clock
             t0 = time.perf_counter()
             solver.options_set("rti_phase", 1)
-            solver.solve()
+            st = solver.solve()
+            prepare_s = time.perf_counter() - t0
+            prepared = float(np.sum(solver.get_stats("time_tot")))
+            prepare_status = 0 if st == _ACADOS_READY else int(st)
+            phases[0].append(prepare_s)
+            solver.options_set("rti_phase", 2)
+            t0 = time.perf_counter()  # the feedback: x0 given, the QP solved
             solver.set(0, "lbx", x)
             solver.set(0, "ubx", x)
-            solver.options_set("rti_phase", 2)
-            st = solver.solve()
-            times.append(time.perf_counter() - t0)
-        else:
+        else:  # the SQP: timed around solve()
             solver.set(0, "lbx", x)
             solver.set(0, "ubx", x)
             t0 = time.perf_counter()
-            st = solver.solve()
-            times.append(time.perf_counter() - t0)
-        status.append(int(st))
-        acados_times.append(float(np.sum(solver.get_stats("time_tot"))))
+        st = solver.solve()
+        solve_s = time.perf_counter() - t0
+        times.append(prepare_s + solve_s)
+        phases[1].append(solve_s)
+        status.append(prepare_status or int(st))
+        acados_times.append(prepared + float(np.sum(solver.get_stats("time_tot"))))
         iterations.append(int(np.sum(solver.get_stats("sqp_iter"))) if kind == "SQP" else 1)
         qp_iterations.append(int(np.sum(solver.get_stats("qp_iter"))))
         x = np.asarray(plant(x, solver.get(0, "u"))).ravel()
@@ -315,7 +326,12 @@ def fly(problem: dict, solver: Any, step: ca.Function, plant: ca.Function) -> di
     P = np.array(X)[:, :3]
     rmse = float(np.sqrt(np.mean(np.sum((P[1:] - ref[1 : steps + 1, :3]) ** 2, axis=1))))
     ms = np.array(times) * 1e3
+    split = {}
+    if kind == "SQP_RTI":
+        split = {"prepare_median_ms": float(np.median(phases[0]) * 1e3)}
+        split["feedback_median_ms"] = float(np.median(phases[1]) * 1e3)
     return {
+        **split,
         "median_ms": float(np.median(ms)),
         "p90_ms": float(np.percentile(ms, 90)),
         "max_ms": float(ms.max()),
