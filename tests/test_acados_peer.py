@@ -15,6 +15,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -115,14 +116,19 @@ def test_the_peer_builds_once_per_problem(peer, tmp_path_factory):
     assert again["failures"] == 0 and again["steps"] == 2
 
 
-@pytest.mark.parametrize("python", [None, sys.executable])
-def test_without_acados_the_benchmark_says_why(python, monkeypatch, caplog):
+@pytest.mark.parametrize("how", ["unset", "missing", "no acados", "relative, no acados"])
+def test_without_acados_the_benchmark_says_why(how, monkeypatch, caplog, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    python, why = {
+        "unset": (None, "QUADX_ACADOS_PYTHON is not set"),
+        "missing": (str(tmp_path / "no-such-python"), "is not an executable file"),
+        "no acados": (sys.executable, "No module named 'acados'"),  # the project's: CasADi 3.8, no acados
+        "relative, no acados": (os.path.relpath(sys.executable), "No module named 'acados'"),
+    }[how]
     if python is None:
         monkeypatch.delenv(_acados.ENV_VAR, raising=False)
-        why = "QUADX_ACADOS_PYTHON is not set"
-    else:  # the project's interpreter: CasADi 3.8, no acados
+    else:
         monkeypatch.setenv(_acados.ENV_VAR, python)
-        why = "No module named 'acados'"
     with caplog.at_level(logging.WARNING, logger="quadx.bench._acados"):
         rec = _acados.bench_rti_acados(quick=True)
     assert list(rec) == ["unavailable"] and why in rec["unavailable"]

@@ -34,6 +34,7 @@ import dataclasses
 import json
 import logging
 import os
+import shutil
 import subprocess
 import tempfile
 from collections.abc import Callable
@@ -194,16 +195,21 @@ def _peer_command(python: str, *args: str, timeout: float) -> dict:
 def acados_interpreter() -> tuple[str | None, str]:
     """The interpreter that has acados, or None and why not.
 
-    Read from ``QUADX_ACADOS_PYTHON``; it must import acados (the peer's ``--probe``).
+    Read from ``QUADX_ACADOS_PYTHON`` (a path, or a name on ``PATH``); it must import acados
+    (the peer's ``--probe``).
 
     Returns
     -------
     tuple
-        ``(python, acados_version)``, or ``(None, reason)``.
+        ``(python, acados_version)`` with the interpreter's absolute path, or ``(None, reason)``.
     """
-    python = os.environ.get(ENV_VAR, "")
-    if not python:
+    value = os.environ.get(ENV_VAR, "")
+    if not value:
         return None, f"{ENV_VAR} is not set (the interpreter of a virtual environment with comma-deps-acados)"
+    found = shutil.which(value)
+    if found is None:
+        return None, f"{ENV_VAR}={value} is not an executable file"
+    python = os.path.abspath(found)  # the peer runs in another folder
     try:
         probe = _peer_command(python, "--probe", timeout=120.0)
     except PeerError as exc:
