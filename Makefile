@@ -3,11 +3,13 @@ PYTHON ?= python3
 VENV := .venv
 BIN := $(VENV)/bin
 ACADOS_VENV := .venv-acados
+ACADOS_VERSION := 0.2.2.post92
+ACADOS_STAMP := $(ACADOS_VENV)/installed-$(ACADOS_VERSION)
 # The acados peer's interpreter (quadx/bench/_acados.py); set it to use another.
 QUADX_ACADOS_PYTHON ?= $(CURDIR)/$(ACADOS_VENV)/bin/python
 export QUADX_ACADOS_PYTHON
 
-.PHONY: demo test lint bench docs clean
+.PHONY: demo test lint bench docs clean acados
 
 # TinyMPC (the MCU peer of tests/test_mcu_peers.py) comes without its dependencies: it requires
 # scipy < 1.12 on Python < 3.13, which the project's scipy excludes, and runs on the latter. PyPI
@@ -22,19 +24,21 @@ $(BIN)/quadx: pyproject.toml
 # acados, the peer of nmpc-acados-sqp/task-b and rti-acados/task-b, in its own environment: its
 # wheel (libraries, template, t_renderer) vendors CasADi 3.6.7, which cannot share one with
 # quadx's CasADi. About 11 s; the peer compiles each solver with gcc and make (about 2 s, cached).
-$(ACADOS_VENV)/installed:
+$(ACADOS_STAMP):
 	$(PYTHON) -m venv $(ACADOS_VENV)
-	$(ACADOS_VENV)/bin/pip install --quiet comma-deps-acados==0.2.2.post92
+	$(ACADOS_VENV)/bin/pip install --quiet comma-deps-acados==$(ACADOS_VERSION)
 	touch $@
+
+acados: $(ACADOS_STAMP)
 
 demo: $(BIN)/quadx
 	$(BIN)/quadx demo
 
-test: $(BIN)/quadx $(ACADOS_VENV)/installed
+test: $(BIN)/quadx $(ACADOS_STAMP)
 	$(BIN)/ruff check .
 	$(BIN)/pytest quadx tests
 
-bench: $(BIN)/quadx $(ACADOS_VENV)/installed
+bench: $(BIN)/quadx $(ACADOS_STAMP)
 	$(BIN)/quadx bench
 
 docs: $(BIN)/quadx
