@@ -212,13 +212,25 @@ def acados_interpreter() -> tuple[str | None, str]:
     python = os.path.abspath(found)  # the peer runs in another folder
     try:
         probe = _peer_command(python, "--probe", timeout=120.0)
-    except PeerError as exc:
-        return None, f"{ENV_VAR}={python} cannot run acados: {exc}"
+    except PeerError as exc:  # the reason: the output's last line (the import's error)
+        return None, f"{ENV_VAR}={python} cannot run acados: {str(exc).strip().splitlines()[-1]}"
     return python, probe["acados_version"]
 
 
 def run_peer(problem: dict, python: str) -> dict:
     """acados' figures on ``problem``, from the peer run by ``python``.
+
+    Parameters
+    ----------
+    problem : dict
+        The problem file's fields (:func:`peer_problem`).
+    python : str
+        The interpreter that has acados (:func:`acados_interpreter`).
+
+    Returns
+    -------
+    dict
+        The peer's ``result.json`` (:mod:`quadx.bench._acados_peer`).
 
     Raises
     ------

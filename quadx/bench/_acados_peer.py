@@ -179,6 +179,7 @@ def acados_version() -> str:
 
 
 def _make_ocp(problem: dict, step: ca.Function):
+    """``(acados_template, AcadosOcp)``: the problem, as the module docstring states it."""
     at = _acados_template()
     N, dt, kind = int(problem["N"]), float(problem["dt"]), problem["kind"]
     Q, R, Q_e = (np.asarray(problem[k], dtype=float) for k in ("Q", "R", "Q_e"))
@@ -230,6 +231,15 @@ def build_solver(problem: dict, step: ca.Function, workdir: Path) -> tuple[Any, 
     Built in ``problem["cache_dir"]`` (one folder per solver, keyed by what it depends on, reused
     when present) or else in ``workdir``.
 
+    Parameters
+    ----------
+    problem : dict
+        The problem file's fields.
+    step : casadi.Function
+        The prediction step ``x_next = F(x, u)`` (:func:`rebuild_function`).
+    workdir : pathlib.Path
+        A folder for the build when there is no cache.
+
     Returns
     -------
     tuple
@@ -270,6 +280,15 @@ def build_solver(problem: dict, step: ca.Function, workdir: Path) -> tuple[Any, 
 
 def fly(problem: dict, solver: Any, step: ca.Function, plant: ca.Function) -> dict:
     """The closed loop: ``steps`` solves, the plant stepped by the first input of each.
+
+    Parameters
+    ----------
+    problem : dict
+        The problem file's fields.
+    solver : acados_template.AcadosOcpSolver
+        acados' solver of the problem (:func:`build_solver`).
+    step, plant : casadi.Function
+        The prediction step (for the shift) and the plant's step, ``(x, u) -> x_next``.
 
     Returns
     -------
@@ -359,7 +378,20 @@ def _check(problem: dict) -> None:
 
 
 def run(problem: dict, workdir: Path) -> dict:
-    """Build acados' solver of ``problem`` and fly its closed loop (the peer's whole job)."""
+    """Build acados' solver of ``problem`` and fly its closed loop (the peer's whole job).
+
+    Parameters
+    ----------
+    problem : dict
+        The problem file's fields (checked first: format, kind, options, reference length).
+    workdir : pathlib.Path
+        A scratch folder.
+
+    Raises
+    ------
+    ValueError
+        A malformed problem, or rebuilt steps that do not reproduce quadx's check values.
+    """
     _check(problem)
     step = rebuild_function(problem["step"], "step")
     plant = rebuild_function(problem["plant"], "plant")
@@ -386,6 +418,16 @@ def main(argv: list[str] | None = None) -> int:
     """``_acados_peer.py problem.json result.json``: run the peer, write its figures.
 
     With ``--probe`` in place of the problem: import acados, write its version.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        The arguments; default ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status: 0, or 2 for a wrong call.
     """
     args = sys.argv[1:] if argv is None else argv
     if len(args) != 2:
