@@ -205,9 +205,9 @@ def test_double_satisfies_the_kkt_conditions(random_set):
     assert n_solved >= 110 and n_state_active >= 400  # the state bounds are exercised (measured 119, 549)
 
 
-def test_double_equals_daqp_where_installed(random_set):
-    """A second exact solver (DAQP on the condensed QP), when the package is present."""
-    daqp = pytest.importorskip("daqp")
+def test_double_equals_daqp(random_set):
+    """A second exact solver: DAQP (a test dependency) on the condensed QP."""
+    import daqp
     worst, compared = 0.0, 0
     for prob, windows, solvers in random_set:
         for x0, X_ref in windows:
