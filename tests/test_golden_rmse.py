@@ -32,10 +32,14 @@ each step's move only within its tolerance of that solution, and the RMSE reads 
 bar across machines. It is pinned to the exact value within 5e-5 m (five times the measured gap).
 
 The RTI (one SQP step per control step, task B's NLP) is the same story one level down: each
-step solves one QP, by default with HPIPM to ``qp_tol`` 1e-4, and the RMSE reads 0.07145355 m.
-With the QPs solved exactly it is 0.07145122 m, and two unrelated QP solvers agree on that to
-1e-11 m: HPIPM (interior point) at ``qp_tol`` 1e-10 and OSQP (ADMM, through CasADi's plugin) at
-1e-10. That value is pinned to 1e-7 m; the default's is within 1e-5 m of it (2.3e-6 m measured).
+step solves one QP, strictly convex, so the closed loop of exact QP solutions is unique. The
+default QP solver (``"auto"``, here the Riccati active set of ``quadx.qp`` in double) returns
+each QP's exact minimiser, and the RMSE reads 0.07145122 m; two unrelated QP solvers agree on
+it to 1e-11 m: HPIPM (interior point) at ``qp_tol`` 1e-10 and OSQP (ADMM, through CasADi's
+plugin) at 1e-10 (the default and HPIPM measured 7e-14 m apart). That value is pinned to 1e-7 m.
+HPIPM at its default ``qp_tol`` 1e-4 (``qp_solver="hpipm-direct"``, the default before the
+Riccati active set was) stops each QP within its tolerance, and the RMSE reads 0.07145355 m,
+2.3e-6 m away: within 1e-5 m of the exact value, and different from it.
 """
 
 from __future__ import annotations
@@ -155,12 +159,17 @@ def _rti(**qp):
     return lambda p, ref: RTI(p, ref, settings=settings)
 
 
-def test_rti_rmse_is_its_exact_qps_by_two_qp_solvers():
+def test_rti_rmse_is_its_exact_qps_by_three_qp_solvers():
+    """The default (the Riccati active set) is the exact value; HPIPM and OSQP at 1e-10 agree."""
+    assert TASK_B.rti_settings().qp_solver == "auto"
+    default_rmse, default = _fly(_rti())
+    assert default_rmse == pytest.approx(TASK_B_RTI_EXACT_RMSE_M, abs=1e-7)
+    assert default.metrics["fallbacks"] == 0 and all(r.status == "ok" for r in default.records)
     hpipm_rmse, hpipm = _fly(_rti(qp_solver="hpipm-direct", qp_tol=1e-10))
     osqp_rmse, osqp = _fly(_rti(qp_solver="osqp", qp_tol=1e-10, qp_max_iter=100_000))
-    assert hpipm_rmse == pytest.approx(TASK_B_RTI_EXACT_RMSE_M, abs=1e-7)
-    assert osqp_rmse == pytest.approx(hpipm_rmse, abs=1e-9)
+    assert hpipm_rmse == pytest.approx(default_rmse, abs=1e-9)  # measured 7e-14 m
+    assert osqp_rmse == pytest.approx(default_rmse, abs=1e-9)
     assert hpipm.metrics["fallbacks"] == osqp.metrics["fallbacks"] == 0
-    default_rmse, default = _fly(_rti())
-    assert default_rmse == pytest.approx(TASK_B_RTI_EXACT_RMSE_M, abs=1e-5)
-    assert default.metrics["fallbacks"] == 0
+    loose_rmse, loose = _fly(_rti(qp_solver="hpipm-direct"))  # HPIPM at its default qp_tol 1e-4
+    assert loose_rmse == pytest.approx(TASK_B_RTI_EXACT_RMSE_M, abs=1e-5) and loose_rmse != default_rmse
+    assert loose.metrics["fallbacks"] == 0

@@ -55,7 +55,7 @@ HOST_RMSE = {
     "lqr": 0.41716727555547023,
     "rk4": 0.41716727555547023,
     "linear_mpc": 0.08071372516500287,
-    "rti": 0.07127558340091655,  # quadx.mpc.RTI (HPIPM); tests/test_mcu_rti.py checks the RTI further
+    "rti": 0.07127326066619881,  # quadx.mpc.RTI (the exact QP); tests/test_mcu_rti.py checks the RTI further
 }
 
 

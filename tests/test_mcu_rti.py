@@ -5,7 +5,8 @@ The QP of every real-time iteration is a time-varying LQ problem with rotor boun
 exact bounded least-squares solution of the condensed QP (double to 1e-9, float to float
 rounding), on random and on task B's own QPs, saturated ones included; one RTI step of the
 generated C in double against the same step computed in Python (CasADi's Jacobians, the exact
-QP); the chip's float32 closed loop against the host RTI (HPIPM, double); the instruction count
+QP); the chip's float32 closed loop against the host RTI (the same exact QP by the same solver,
+in double); the instruction count
 (pinned), flash, RAM; the host build under the sanitizers.
 """
 
@@ -42,8 +43,10 @@ PINNED_RTI = (429304, 429720)
 PIN_TOLERANCE = 0.10
 #: The bar: 100 Hz at 168 MHz.
 BAR_RTI = 1_680_000
-#: The host RTI's (HPIPM, double) closed-loop RMSE on task B as verify_mcu computes it, m.
-HOST_RTI_RMSE = 0.07127558340091655
+#: The host RTI's (its default QP solver: the same Riccati active set, double) closed-loop RMSE on
+#: task B as verify_mcu computes it, m (0.07127558340091655 when the host solved it with HPIPM at
+#: qp_tol 1e-4).
+HOST_RTI_RMSE = 0.07127326066619881
 
 
 # ---------------------------------------------------------------- the exact QP, in numpy
@@ -278,7 +281,7 @@ def test_solver_agrees_with_hpipm_on_the_rtis_qps(rti_mcu, solvers):
 
     from quadx.mpc import RTI
 
-    settings = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-10, qp_max_iter=200)
+    settings = dataclasses.replace(TASK_B.rti_settings(), qp_solver="hpipm-direct", qp_tol=1e-10, qp_max_iter=200)
     rti = RTI(rti_mcu.params, TASK_B.reference(), settings=settings, fallback=None)
     if rti.settings.qp_solver != "hpipm-direct":
         pytest.skip("needs HPIPM's direct binding (CasADi 3.8.2)")
@@ -402,9 +405,10 @@ def test_chip_closed_loop_matches_the_host_rti(chip):
     part = report["parts"]["rti"]
     assert part["host_rmse_m"] == pytest.approx(HOST_RTI_RMSE, abs=1e-9)
     assert abs(part["closed_loop_rmse_m"] / part["host_rmse_m"] - 1) <= 0.05
-    assert abs(part["closed_loop_rmse_m"] - part["host_rmse_m"]) <= 2e-5  # measured 2.3e-6 m
-    # HPIPM stops at qp_tol 1e-4 (0.7 rad/s from the exact QP); the chip solves it exactly in float32
-    assert part["max_position_diff_vs_host_m"] <= 2e-4  # measured 5.3e-5 m
+    # the same exact QPs, the chip in float32 and the host in double: float32 rounding apart
+    # (with the host on HPIPM at qp_tol 1e-4 they were 2.3e-6 m and 5.3e-5 m)
+    assert abs(part["closed_loop_rmse_m"] - part["host_rmse_m"]) <= 3e-7  # measured 2.3e-8 m
+    assert part["max_position_diff_vs_host_m"] <= 1e-5  # measured 8.6e-7 m
 
 
 def test_chip_instructions_memory_and_bars(chip):

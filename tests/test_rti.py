@@ -25,8 +25,11 @@ Q = np.diag(DEFAULT_Q)
 #: Benchmark task B's problem, for the RTI and (converged tightly) for the IPOPT NMPC oracle.
 SETTINGS = RTISettings(Q=Q, R=1e-6, Q_e=10 * Q)
 NMPC_SETTINGS = NMPCSettings(Q=Q, R=1e-6, Q_e=10 * Q, tol=1e-10)
-#: Task B's RMSE (m) of the RTI before its step became the shared template (quadx bench, rti/task-b).
-TASK_B_RMSE_M = 0.07145355017832716
+#: Task B's RMSE (m) of the RTI on HPIPM at qp_tol 1e-4 (quadx bench, rti-hpipm/task-b; rti/task-b
+#: before the default QP solver became the exact Riccati active set), unchanged by the shared step.
+TASK_B_HPIPM_RMSE_M = 0.07145355017832716
+#: The same with the QPs solved exactly (rti/task-b, the default "auto": the Riccati active set).
+TASK_B_EXACT_RMSE_M = 0.07145122164401307
 
 
 def _state() -> np.ndarray:
@@ -61,13 +64,18 @@ def test_near_a_rotor_limit_a_tight_qp_tolerance_reaches_the_ipopt_solution(craz
     nmpc = NMPC(crazyflie, ref, settings=NMPC_SETTINGS, fallback=None)
     nmpc(0.3, x)
     assert nmpc.prediction.U.max() > crazyflie.omega_max - 50
-    tight = RTI(crazyflie, ref, settings=replace(SETTINGS, qp_tol=1e-8), fallback=None)
+    hpipm = replace(SETTINGS, qp_solver="hpipm-direct")
+    tight = RTI(crazyflie, ref, settings=replace(hpipm, qp_tol=1e-8), fallback=None)
     np.testing.assert_allclose(tight.solve_sqp(0.3, x).U, nmpc.prediction.U, atol=1e-3)
-    loose = RTI(crazyflie, ref, settings=SETTINGS, fallback=None).solve_sqp(0.3, x)
+    loose = RTI(crazyflie, ref, settings=hpipm, fallback=None).solve_sqp(0.3, x)
     assert 1.0 < np.abs(loose.U - nmpc.prediction.U).max() < 50.0
+    # the default's QPs are exact (the Riccati active set): IPOPT's plan without a barrier's offset
+    exact = RTI(crazyflie, ref, settings=SETTINGS, fallback=None)
+    assert exact.settings.qp_solver == "riccati"
+    np.testing.assert_allclose(exact.solve_sqp(0.3, x).U, nmpc.prediction.U, atol=1e-5)  # measured 1.3e-7
 
 
-@pytest.mark.parametrize("qp_solver", ["hpipm-direct", "hpipm"])
+@pytest.mark.parametrize("qp_solver", ["riccati", "hpipm-direct", "hpipm"])
 def test_figure_eight_is_tracked_as_well_as_the_nmpc(crazyflie, rti, qp_solver, fly_task_b):
     """Task B: RMSE within 10 % of the converged IPOPT NMPC's 0.0691 m, no fallbacks."""
     if qp_solver != rti.settings.qp_solver:
@@ -80,7 +88,12 @@ def test_figure_eight_is_tracked_as_well_as_the_nmpc(crazyflie, rti, qp_solver, 
     assert all(r.extra["call_s"] >= r.solve_s for r in res.records)
     if qp_solver == "hpipm-direct":  # the split of the feedback phase
         assert all(r.extra["qp_copy_s"] + r.extra["qp_solve_s"] <= r.extra["feedback_s"] for r in res.records)
-        assert rmse == pytest.approx(TASK_B_RMSE_M, abs=1e-6)  # the shared step changed nothing
+        assert rmse == pytest.approx(TASK_B_HPIPM_RMSE_M, abs=1e-6)  # the shared step changed nothing
+    if qp_solver == "riccati":  # the default; task B never reaches a rotor bound: one pass per QP
+        assert rti.settings.qp_solver == "riccati"
+        assert all(r.extra["qp_solve_s"] <= r.extra["feedback_s"] for r in res.records)
+        assert all(r.iterations == 1 and r.extra["qp_active"] == 0 == r.extra["qp_capped"] for r in res.records)
+        assert rmse == pytest.approx(TASK_B_EXACT_RMSE_M, abs=1e-9)
 
 
 def test_preparation_before_the_state_gives_the_same_step(crazyflie, rti):
@@ -103,15 +116,15 @@ def test_step_function_for_codegen_matches_the_controller(crazyflie, rti):
         w_cold[k * 16 : k * 16 + 12] = x
     ref = figure8_reference().sample(0.3 + DT * np.arange(SETTINGS.N + 1)).ravel()
     u0, w_next, _ = step(w_cold, ref, x, 0)
-    # The generated form solves the QP with CasADi's hpipm plugin, the controller calls HPIPM
-    # directly: equal to the QP tolerance.
+    # The generated form solves the QP with CasADi's hpipm plugin (to qp_tol 1e-4), the
+    # controller exactly: equal to the plugin's tolerance.
     np.testing.assert_allclose(np.asarray(u0).ravel(), u, atol=1e-2)
     np.testing.assert_allclose(np.asarray(w_next).ravel(), rti._buf.w, atol=1e-4)
 
 
 def test_forced_qp_failure_is_survived_and_counted(crazyflie):
     ref = figure8_reference()
-    rti = RTI(crazyflie, ref, settings=replace(SETTINGS, qp_max_iter=1))
+    rti = RTI(crazyflie, ref, settings=replace(SETTINGS, qp_solver="hpipm-direct", qp_max_iter=1))
     x0 = np.zeros(12)
     x0[2] = 1.0
     res = run_closed_loop(crazyflie, rti, x0, 20 * DT, DT, reference=ref)

@@ -1,7 +1,10 @@
-"""Fast-MPC benchmarks: ``rti/task-*``, ``linear-mpc[-osqp]/task-*`` and their tilt-limited kin.
+"""Fast-MPC benchmarks: ``rti[-hpipm]/task-*``, ``linear-mpc[-osqp]/task-*``, tilt-limited kin.
 
 The tasks are :mod:`quadx.tasks`' (as for the NMPC benchmarks: same problem, settings, plant and
-RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`, HPIPM) and the linear MPC
+RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`: ``rti/task-*`` the default, whose QP
+solver ``"auto"`` is the exact Riccati active set on these tasks, ``rti-hpipm/task-*`` the same
+controller with HPIPM called directly, ``qp_solver="hpipm-direct"`` at its default tolerance,
+measured side by side) and the linear MPC
 (:class:`quadx.mpc.LinearMPC`, terminal cost 10 Q as in the tasks): ``linear-mpc/task-*`` is the
 default linear MPC, its QP solved exactly by the dual active set of :mod:`quadx.qp` (double
 precision, warm-started), and ``linear-mpc-osqp/task-*`` the same controller on OSQP
@@ -19,10 +22,14 @@ into ``window_median_ms`` (the state check and the reference window with its thr
 ``rest_median_ms`` (the rest: the solve's own bookkeeping, the fallback and plan, the clip and
 the record). The time split of the solve:
 
-- RTI (QP by HPIPM called directly): ``prepare_median_ms`` (shift, linearisation and QP
-  assembly, one compiled Function), ``feedback_median_ms`` (the QP), split into
-  ``qp_copy_median_ms`` (the stage data into HPIPM's structures) and ``qp_solve_median_ms``
-  (interior-point iterations and the solution read-out). ``baselines`` has the same RTI with
+- RTI: ``qp_solver`` (the one in use), ``prepare_median_ms`` (shift, linearisation and QP
+  assembly, one compiled Function; with the Riccati active set also the scaled reference
+  window and the active set's start), ``feedback_median_ms`` (the QP) and of it
+  ``qp_solve_median_ms``: on the Riccati active set the C solve and the solution's copy into
+  the iterate (``mean_iterations`` counts Riccati passes, ``max_active_bounds`` is the most
+  inputs at a bound in one QP, ``capped_steps`` the QPs that hit the cap on passes); on HPIPM
+  the interior-point iterations and the solution read-out, beside ``qp_copy_median_ms`` (the
+  stage data into HPIPM's structures). ``rti/task-b``'s ``baselines`` has the same RTI with
   CasADi's hpipm plugin (``hpipm_plugin_*``; ``hpipm_plugin_qp_setup_median_ms`` is the plugin
   call allowed zero iterations: copying the QP and creating HPIPM's workspace, on every call) and
   with its OSQP plugin (``osqp_plugin_*``).
@@ -136,9 +143,13 @@ def _qp_setup_ms(rti: RTI, repeat: int = 200) -> float:
     return float(np.median(times) * 1e3)
 
 
-def _rti_task(name: str, quick: bool = False) -> dict:
+def _rti_task(name: str, quick: bool = False, qp_solver: str | None = None) -> dict:
+    """Task ``name`` flown by the RTI on ``qp_solver`` (default: the settings')."""
     params, reference, x0, steps = _task(name, quick)
-    rti, build_s = _timed(lambda: RTI(params, reference, settings=TASKS[name].rti_settings(), fallback="lqr"))
+    settings = TASKS[name].rti_settings()
+    if qp_solver is not None:
+        settings = dataclasses.replace(settings, qp_solver=qp_solver)
+    rti, build_s = _timed(lambda: RTI(params, reference, settings=settings, fallback="lqr"))
     figures, records = _run(params, rti, reference, x0, steps)
     figures.update(
         build_s=build_s,
@@ -154,7 +165,14 @@ def _rti_task(name: str, quick: bool = False) -> dict:
         figures.update(
             qp_copy_median_ms=_median_ms(records, "qp_copy_s"), qp_solve_median_ms=_median_ms(records, "qp_solve_s")
         )
-    if name == "b":
+    elif "qp_capped" in records[0].extra:
+        ok = [r for r in records if r.success]
+        figures.update(
+            qp_solve_median_ms=_median_ms(ok or records, "qp_solve_s"),
+            max_active_bounds=int(max(r.extra.get("qp_active", 0) for r in records)),
+            capped_steps=int(sum(r.extra.get("qp_capped", 0) for r in records)),
+        )
+    if name == "b" and qp_solver is None:
         baselines = {}
         for solver in ("hpipm", "osqp"):
             settings = dataclasses.replace(TASK_B.rti_settings(), qp_solver=solver, qp_max_iter=4000)
@@ -230,8 +248,14 @@ def _osqp_linear_task(name: str, quick: bool = False) -> dict:
     return _linear_task(name, quick, qp_solver="osqp")
 
 
-# Per task: the RTI NMPC's and the linear MPC's (the default's, and on OSQP) per-step time and its split, RMSE.
+def _hpipm_rti_task(name: str, quick: bool = False) -> dict:
+    return _rti_task(name, quick, qp_solver="hpipm-direct")
+
+
+# Per task: the RTI NMPC's (the default's, and on HPIPM) and the linear MPC's (the default's, and on OSQP)
+# per-step time and its split, RMSE.
 register_tasks("rti", _rti_task, TASKS)
+register_tasks("rti-hpipm", _hpipm_rti_task, TASKS)
 register_tasks("linear-mpc", _default_linear_figures, TASKS)
 register_tasks("linear-mpc-osqp", _osqp_linear_task, TASKS)
 

@@ -17,11 +17,14 @@ Two phases, as in the RTI literature (Diehl et al. 2005):
 - **preparation** (:meth:`RTI.prepare`, before the state is known): shift, linearise the N
   shooting intervals (F and its Jacobian J, one compiled Function mapped over the horizon),
   assemble the QP's dynamics and gradient. Function :attr:`RTIFunctions.prepare`:
-  ``(w, ref, shift) -> (w_bar, J, b, g)`` (HPIPM's stage blocks) or, for the CasADi plugins,
+  ``(w, ref, shift) -> (w_bar, J, b, g)`` (the stage blocks of HPIPM and of the Riccati
+  active set) or, for the CasADi plugins,
   ``(w, ref, shift) -> (w_bar, A, lba, g)`` (sparse constraint rows).
 - **feedback** (:meth:`RTI.feedback`, when x0 arrives): fix the first state by its bounds and
-  solve the QP: by default with HPIPM called directly on a workspace made once
-  (:mod:`quadx.mpc._hpipm`), else with CasADi's ``hpipm`` (or ``osqp``) conic inside an MX
+  solve the QP: by default (without a tilt box or motor states) exactly, by the Riccati active
+  set of :mod:`quadx.qp` on the LQ form of the QP (:mod:`quadx.mpc._rti_lq`, one Riccati pass
+  when no rotor bound is active); else with HPIPM called directly on a workspace made once
+  (:mod:`quadx.mpc._hpipm`), or with CasADi's ``hpipm`` (or ``osqp``) conic inside an MX
   Function :attr:`RTIFunctions.feedback`: ``(A, lba, g, lbx, ubx, w0) -> (w, cost, lam_a,
   lam_x)``.
 
@@ -52,10 +55,11 @@ import casadi as ca
 import numpy as np
 
 from quadx.compile_cache import maybe_compile
-from quadx.errors import ParameterError
+from quadx.errors import CompileError, ParameterError
 from quadx.model import check_state
 from quadx.mpc._hpipm import HpipmOCP, hpipm_available
 from quadx.mpc._ocp import ShootingNLP, build_shooting_nlp
+from quadx.mpc._rti_lq import RiccatiFeedback, rti_lq_problem
 from quadx.mpc._settings import (
     NMPCSettings,
     ShootingSettings,
@@ -73,6 +77,7 @@ from quadx.mpc._step import (
 )
 from quadx.names import NU, NX, STATE_INDEX
 from quadx.params import QuadParams
+from quadx.qp import LQProblem
 from quadx.reference import Reference
 from quadx.sim import Controller
 
@@ -80,8 +85,10 @@ __all__ = ["RTI", "RTIFunctions", "RTISettings", "build_rti_functions"]
 
 log = logging.getLogger(__name__)
 
-QPSolver = Literal["hpipm-direct", "hpipm", "osqp"]
-_QP_SOLVERS = ("hpipm-direct", "hpipm", "osqp")
+QPSolver = Literal["auto", "riccati", "hpipm-direct", "hpipm", "osqp"]
+_QP_SOLVERS = ("auto", "riccati", "hpipm-direct", "hpipm", "osqp")
+#: The solvers whose preparation writes the stage blocks (``layout == "blocks"``).
+_BLOCK_SOLVERS = ("riccati", "hpipm-direct")
 _MODES = ("speed_abs", "speed", "balance", "robust")
 _IPSI = STATE_INDEX["psi"]
 
@@ -106,26 +113,38 @@ class RTISettings(ShootingSettings):
     substeps, input_scale, state_scale, compiled
         As :class:`quadx.mpc.ShootingSettings`; ``compiled`` applies to the preparation
         Function.
-    qp_solver : {"hpipm-direct", "hpipm", "osqp"}
-        ``"hpipm-direct"`` (default): HPIPM (structure-exploiting interior point, Riccati
-        recursion over the stages) called directly with a persistent workspace
-        (:class:`quadx.mpc._hpipm.HpipmOCP`), falling back to ``"hpipm"`` where that binding is
-        not available. ``"hpipm"``: CasADi's conic plugin in an MX Function (the form
-        :meth:`RTIFunctions.step_function` generates C for; it copies the QP into HPIPM and
-        makes its workspace on every call). ``"osqp"``: CasADi's OSQP plugin (sparse ADMM).
+    qp_solver : {"auto", "riccati", "hpipm-direct", "hpipm", "osqp"}
+        ``"auto"`` (default): ``"riccati"`` without a tilt box and without motor states, else
+        ``"hpipm-direct"``; the built controller's :attr:`RTI.settings` holds the one in use.
+        ``"riccati"``: the exact minimiser, by :mod:`quadx.qp`'s Riccati active set on the
+        rotor bounds (:class:`quadx.qp.RiccatiActiveSetSolver`, double precision, the chip
+        RTI's algorithm; warm-started from the previous working set shifted by one stage; one
+        Riccati pass when no bound is active); only for the input bounds (no ``tilt_max_deg``)
+        and the 12-state model (no motor states). ``"hpipm-direct"``: HPIPM
+        (structure-exploiting interior point, Riccati recursion over the stages) called
+        directly with a persistent workspace (:class:`quadx.mpc._hpipm.HpipmOCP`), falling back
+        to ``"hpipm"`` where that binding is not available. ``"hpipm"``: CasADi's conic plugin
+        in an MX Function (the form :meth:`RTIFunctions.step_function` generates C for; it
+        copies the QP into HPIPM and makes its workspace on every call). ``"osqp"``: CasADi's
+        OSQP plugin (sparse ADMM).
     hpipm_mode : {"speed_abs", "speed", "balance", "robust"}
         HPIPM's preset.
     qp_max_iter : int
         Iteration limit of the QP solver (>= 0); a QP that hits it fails (and falls back).
+        With ``"riccati"`` the cap on Riccati passes per QP (at least 1): a QP that hits it
+        gives a feasible, suboptimal plan, which the step uses and reports (its status, the
+        ``qp_capped`` extra, :attr:`RTI.n_capped`).
     qp_tol : float
         QP tolerance: HPIPM's ``res_g_max``, ``res_b_max``, ``res_d_max`` and ``res_m_max``
         (stationarity, equality, inequality, complementarity), or OSQP's ``eps_abs`` and
-        ``eps_rel``. On task B 1e-4 lets HPIPM stop after 2 iterations with the closed-loop RMSE
-        of tighter tolerances to 4 digits. The price is interior-point conservatism next to a
-        bound: a rotor speed planned 35 rad/s below omega_max comes out 6.6 rad/s lower at 1e-4
-        (0.4 at 1e-6, 1e-5 at 1e-8; with the plugin 28, 0.6, 5e-5).
+        ``eps_rel``; not used by ``"riccati"`` (exact). On task B 1e-4 lets HPIPM stop after 2
+        iterations with the closed-loop RMSE of tighter tolerances to 4 digits. The price is
+        interior-point conservatism next to a bound: a rotor speed planned 35 rad/s below
+        omega_max comes out 6.6 rad/s lower at 1e-4 (0.4 at 1e-6, 1e-5 at 1e-8; with the
+        plugin 28, 0.6, 5e-5).
     qp_warm_start : bool
         Start HPIPM from the linearisation point (its ``warm_start``; one iteration fewer).
+        The Riccati active set always starts from the previous working set.
     qp_options : mapping
         Extra options of the plugin (the ``hpipm`` or ``osqp`` dict), applied last; not used by
         ``"hpipm-direct"``.
@@ -133,10 +152,10 @@ class RTISettings(ShootingSettings):
     Raises
     ------
     ParameterError
-        A field out of range or of the wrong type, named.
+        A field out of range or of the wrong type, named; ``"riccati"`` with a tilt limit.
     """
 
-    qp_solver: QPSolver = "hpipm-direct"
+    qp_solver: QPSolver = "auto"
     hpipm_mode: str = "speed_abs"
     qp_max_iter: int = 50
     qp_tol: float = 1e-4
@@ -147,6 +166,11 @@ class RTISettings(ShootingSettings):
         super().__post_init__()
         if self.qp_solver not in _QP_SOLVERS:
             raise ParameterError(f"RTISettings.qp_solver must be one of {_QP_SOLVERS}, got {self.qp_solver!r}")
+        if self.qp_solver == "riccati" and self.tilt_max_deg is not None:
+            raise ParameterError(
+                "RTISettings.qp_solver='riccati' bounds the rotor speeds only: with tilt_max_deg set use "
+                "qp_solver='hpipm-direct' (or 'auto', which picks it)"
+            )
         if self.hpipm_mode not in _MODES:
             raise ParameterError(f"RTISettings.hpipm_mode must be one of {_MODES}, got {self.hpipm_mode!r}")
         positive_int(self, "qp_max_iter", minimum=0)
@@ -181,6 +205,26 @@ class RTISettings(ShootingSettings):
             )
         qp_fields = {} if qp is None else {name: getattr(qp, name) for name in QP_FIELDS}
         return cls(**settings.shooting_fields(), **qp_fields)
+
+    def resolved_qp_solver(self, *, motor_states: bool) -> str:
+        """The QP solver ``"auto"`` stands for, or the one set.
+
+        Parameters
+        ----------
+        motor_states : bool
+            Whether the prediction model has motor states (16 states).
+
+        Returns
+        -------
+        str
+            ``"riccati"`` without a tilt box and motor states, else ``"hpipm-direct"`` (where
+            HPIPM's direct binding is available, else ``"hpipm"``); a set solver as it is.
+        """
+        if self.qp_solver != "auto":
+            return self.qp_solver
+        if self.tilt_max_deg is None and not motor_states:
+            return "riccati"
+        return "hpipm-direct" if hpipm_available() else "hpipm"
 
     def conic_options(self, N: int, nx: int = NX) -> dict[str, Any]:
         """The options of ``casadi.conic`` (plugin solvers).
@@ -223,7 +267,7 @@ class RTIFunctions:
         (12 (N + 1),) the horizon's reference (SI), shift 1 to shift w by one interval first
         (0: linearise at w itself); A (N 12 x n_w, sparse) and lba (N 12,) the linearised
         shooting constraints ``A w = lba``, g (n_w,) the cost gradient at w = 0. Compiled C
-        when available. For ``"hpipm-direct"`` (``layout == "blocks"``) the outputs are
+        when available. For ``"riccati"`` and ``"hpipm-direct"`` (``layout == "blocks"``) the outputs are
         ``(w_bar, J, b, g)`` instead: J (12 x 16 N, dense) the interval Jacobians [A_k B_k] side
         by side and b (12 N,) the offsets, ``xs_{k+1} = A_k xs_k + B_k v_k + b_k``.
     prepare_symbolic : casadi.Function
@@ -231,7 +275,8 @@ class RTIFunctions:
     feedback : casadi.Function or None
         ``(A, lba, g, lbx, ubx, w0) -> (w, cost, lam_a, lam_x)``: the QP solve (MX wrapper of
         :attr:`qp`). ``lbx``/``ubx`` are the bounds with the first state fixed to x0 / D.
-        ``None`` for ``"hpipm-direct"`` (the solve is :class:`quadx.mpc._hpipm.HpipmOCP`).
+        ``None`` for ``"riccati"`` and ``"hpipm-direct"`` (the solve is
+        :class:`quadx.mpc._rti_lq.RiccatiFeedback` or :class:`quadx.mpc._hpipm.HpipmOCP`).
     qp : casadi.Function or None
         The ``casadi.conic`` solver (HPIPM or OSQP plugin).
     H : casadi.DM
@@ -266,7 +311,8 @@ class RTIFunctions:
 
         ``u0`` (4,) is the first rotor command, rad/s; ``w_next`` the QP solution (next call's
         ``w``); ``w_bar`` the linearisation point. The QP is CasADi's hpipm (or osqp) plugin,
-        which CasADi generates C for; with ``"hpipm-direct"`` the plugin form is built here.
+        which CasADi generates C for; with ``"riccati"`` or ``"hpipm-direct"`` the plugin form is
+        built here.
 
         Parameters
         ----------
@@ -303,7 +349,8 @@ def build_rti_functions(
     N : int
         Horizon, intervals.
     rti : RTISettings
-        QP solver and its options (its ``QP_FIELDS``; the problem is ``ocp``'s).
+        QP solver and its options (its ``QP_FIELDS``; the problem is ``ocp``'s); ``"auto"``
+        is resolved (:meth:`RTISettings.resolved_qp_solver`, motor states from ``ocp``).
     compiled : bool or "auto"
         Compile :attr:`RTIFunctions.prepare` to C (:func:`quadx.compile_cache.maybe_compile`:
         ``"auto"`` when a C compiler is found).
@@ -313,6 +360,8 @@ def build_rti_functions(
     RTIFunctions
     """
     n_w, nx, nz = ocp.n_w, ocp.nx, ocp.nz
+    if rti.qp_solver == "auto":
+        rti = dataclasses.replace(rti, qp_solver=rti.resolved_qp_solver(motor_states=nx != NX))
     W, P = ocp.nlp["x"], ocp.nlp["p"]
     f = ocp.nlp["f"]
     H = ca.sparsify(ca.Function("rti_hess", [W, P], [ca.hessian(f, W)[0]])(0, 0))
@@ -324,8 +373,8 @@ def build_rti_functions(
     z = ca.vertcat(xs, v)
     F = ocp.shoot(xs, v)
     J = ca.jacobian(F, z)
-    direct = rti.qp_solver == "hpipm-direct"
-    if direct:  # dynamics blocks for HPIPM: xs_{k+1} = J_k z_k + (F - J_k zbar_k)
+    direct = rti.qp_solver in _BLOCK_SOLVERS
+    if direct:  # dynamics blocks for HPIPM and the Riccati active set: xs_{k+1} = J_k z_k + (F - J_k zbar_k)
         lin = ca.Function("rti_interval", [xs, v], [ca.densify(J), F - ca.mtimes(J, z)], ["xs", "v"], ["J", "b"])
     else:  # constraint rows J_k z_k - xs_{k+1} = J_k zbar_k - F
         lin = ca.Function("rti_interval", [xs, v], [J, ca.mtimes(J, z) - F], ["xs", "v"], ["J", "b"])
@@ -336,7 +385,7 @@ def build_rti_functions(
     w_bar = ca.if_else(shift, w_shifted, w)
     Z = ca.reshape(w_bar[: N * nz], nz, N)
     J_all, b_all = lin.map(N)(Z[:nx, :], Z[nx:, :])
-    if direct:  # HPIPM's stage blocks: the Jacobians side by side and the offsets
+    if direct:  # the stage blocks: the Jacobians side by side and the offsets
         name, dynamics, names = "rti_prepare_blocks", J_all, ["J", "b"]
     else:  # sparse constraint rows A w = lba
         offsets = list(range(0, N * nz + 1, nz))
@@ -372,10 +421,11 @@ class _Buffers:
     """numpy arrays shared by the phases' buffers and the QP solver (no copies between them).
 
     ``A`` holds the constraint non-zeros (``"sparse"`` layout) or the dense Jacobian blocks J
-    (``"blocks"``), ``lba`` the constraint right-hand side or the offsets b.
+    (``"blocks"``), ``lba`` the constraint right-hand side or the offsets b. With the blocks
+    the QP is solved by ``hpipm`` (HPIPM) or, given the LQ problem ``lq``, by ``riccati``.
     """
 
-    def __init__(self, fns: RTIFunctions, ocp: ShootingNLP, N: int) -> None:
+    def __init__(self, fns: RTIFunctions, ocp: ShootingNLP, N: int, lq: LQProblem | None = None) -> None:
         n_w, nx, nz = ocp.n_w, ocp.nx, ocp.nz
         blocks = fns.layout == "blocks"
         n_a = nx * nz * N if blocks else fns.A_sparsity.nnz()
@@ -391,6 +441,13 @@ class _Buffers:
             self.prep_buf.set_res(i, memoryview(a))
         self.readout = ShootingReadout(ocp, N, self.w, compiled=fns.compiled)  # U and a copy of w, one call
         self.hpipm: HpipmOCP | None = None
+        self.riccati: RiccatiFeedback | None = None
+        if blocks and fns.rti.qp_solver == "riccati":
+            if lq is None:
+                raise ParameterError("qp_solver='riccati' needs the RTI's LQ problem (rti_lq_problem)")
+            passes = max(fns.rti.qp_max_iter, 1)
+            self.riccati = RiccatiFeedback(lq, self.A, self.lba, self.w, ocp.x_scale, passes)
+            return
         if blocks:
             r = fns.rti
             H = np.asarray(ca.densify(fns.H), dtype=float)
@@ -427,8 +484,8 @@ class RTI(ShootingStep):
     Attributes
     ----------
     settings : RTISettings
-        The settings in use (``qp_solver`` is ``"hpipm"`` if the direct binding is not
-        available).
+        The settings in use, ``qp_solver`` resolved: ``"auto"`` replaced by the solver it
+        picks, ``"hpipm-direct"`` by ``"hpipm"`` if the direct binding is not available.
     ocp : ShootingNLP
         The NMPC's NLP this RTI iterates on.
     functions : RTIFunctions
@@ -436,9 +493,15 @@ class RTI(ShootingStep):
     last_step : StepRecord
         ``solve_s`` is preparation + feedback (s); ``extra`` has ``prepare_s``, ``feedback_s``
         and ``call_s`` (s), and with HPIPM called directly ``qp_copy_s`` (the stage data into
-        HPIPM) and ``qp_solve_s`` (its iterations and the read-out), s.
+        HPIPM) and ``qp_solve_s`` (its iterations and the read-out), s. With ``"riccati"``
+        ``iterations`` counts Riccati passes and ``extra`` has ``qp_solve_s`` (the C solve and
+        the solution's copy into the iterate, s), ``qp_active`` (inputs at a bound) and
+        ``qp_capped`` (1.0 when the QP hit the cap on passes).
     n_solves, n_failures, n_fallbacks : int
         Counters since the last :meth:`reset`.
+    n_capped : int
+        QPs that hit the cap on Riccati passes since the last :meth:`reset` (``"riccati"``):
+        their feasible, suboptimal plans were used.
 
     Examples
     --------
@@ -485,11 +548,34 @@ class RTI(ShootingStep):
         # The IPOPT derivative Functions of the NLP are not needed here.
         nlp_settings = NMPCSettings(**settings.shooting_fields(), block_derivatives=False)
         self.ocp = build_shooting_nlp(self.params, nlp_settings, self.Q_e)
-        if settings.qp_solver == "hpipm-direct" and not hpipm_available():
+        motor_states = self.ocp.nx != NX
+        qp_solver = settings.resolved_qp_solver(motor_states=motor_states)
+        if qp_solver == "riccati" and motor_states:
+            raise ParameterError(
+                "RTISettings.qp_solver='riccati' predicts with the seed's 12-state model: params has motor states; "
+                "use qp_solver='hpipm-direct' (or 'auto', which picks it)"
+            )
+        if qp_solver == "riccati":
+            try:
+                self._build_for(settings, "riccati", rti_lq_problem(self.ocp, settings, self.Q_e))
+                return
+            except CompileError as exc:
+                if settings.qp_solver != "auto":
+                    raise
+                log.warning("the Riccati active-set QP solver cannot be compiled (%s): using HPIPM", exc)
+                qp_solver = "hpipm-direct"
+        if qp_solver == "hpipm-direct" and not hpipm_available():
             log.info("HPIPM cannot be called directly with this CasADi: using its hpipm plugin")
-            self.settings = settings = dataclasses.replace(settings, qp_solver="hpipm")
-        self.functions = build_rti_functions(self.ocp, settings.N, settings, compiled=settings.compiled)
-        self._buf = _Buffers(self.functions, self.ocp, settings.N)
+            qp_solver = "hpipm"
+        self._build_for(settings, qp_solver, None)
+
+    def _build_for(self, settings: RTISettings, qp_solver: str, lq: LQProblem | None) -> None:
+        """The Functions and buffers for the resolved ``qp_solver``; it goes into :attr:`settings`."""
+        if qp_solver != settings.qp_solver:
+            settings = dataclasses.replace(settings, qp_solver=qp_solver)
+        functions = build_rti_functions(self.ocp, settings.N, settings, compiled=settings.compiled)
+        self._buf = _Buffers(functions, self.ocp, settings.N, lq)
+        self.settings, self.functions = settings, functions
 
     @property
     def rti_settings(self) -> RTISettings:
@@ -508,8 +594,11 @@ class RTI(ShootingStep):
         self._prepared: tuple[float, np.ndarray, np.ndarray] | None = None  # (t, times, X_ref) of the prepared QP
         self._prepare_s = 0.0
         self._psi: float | None = None  # the vehicle's yaw at the last call, rad
+        self.n_capped = 0
         if self._buf.hpipm is not None:
             self._buf.hpipm.reset_guess()
+        if self._buf.riccati is not None:
+            self._buf.riccati.reset()
 
     def prepare(self, t: float) -> None:
         """Preparation phase: shift, linearise, build the QP.
@@ -539,6 +628,8 @@ class RTI(ShootingStep):
         b.shift[0] = 1.0 if self._warm else 0.0
         t0 = time.perf_counter()
         b.prep()
+        if b.riccati is not None:  # the scaled window and the active set's start
+            b.riccati.prepare(b.ref, b.w_bar, self._warm)
         self._prepare_s = time.perf_counter() - t0
         self._prepared = (t, times, X_ref)
 
@@ -560,7 +651,13 @@ class RTI(ShootingStep):
         b = self._buf
         xs = x / self.ocp.x_scale
         t0 = time.perf_counter()
-        if b.hpipm is not None:
+        if b.riccati is not None:
+            lq_status = b.riccati.solve(xs)
+            feedback_s = time.perf_counter() - t0
+            iterations = b.riccati.passes
+            if lq_status not in ("solved", "max_passes"):
+                return False, f"QP failed: riccati status {lq_status}", iterations, feedback_s
+        elif b.hpipm is not None:
             b.hpipm.set_initial_state(xs)
             code, iterations = b.hpipm.solve()
             feedback_s = time.perf_counter() - t0
@@ -583,6 +680,8 @@ class RTI(ShootingStep):
         if not finite:
             return False, "QP failed: non-finite solution", iterations, feedback_s
         self._read = (U, w)
+        if b.riccati is not None and lq_status == "max_passes":
+            return True, f"ok: QP capped at {iterations} Riccati passes (feasible, not optimal)", iterations, feedback_s
         return True, "ok", iterations, feedback_s
 
     # ------------------------------------------------------------------ the template's hooks
@@ -611,6 +710,12 @@ class RTI(ShootingStep):
         extra = {"prepare_s": self._prepare_s, "feedback_s": feedback_s}
         if b.hpipm is not None:
             extra["qp_copy_s"], extra["qp_solve_s"] = b.hpipm.last_set_s, b.hpipm.last_solve_s
+        elif b.riccati is not None:
+            capped = success and status != "ok"
+            self.n_capped += capped
+            extra.update(
+                qp_solve_s=b.riccati.last_solve_s, qp_active=float(b.riccati.n_active), qp_capped=float(capped)
+            )
         solve_s = self._prepare_s + feedback_s
         if success:
             self._warm, self._fail_age = True, 0

@@ -1,0 +1,193 @@
+"""The RTI's QP as a time-varying LQ problem, solved exactly by the Riccati active set.
+
+Without state bounds (no tilt box) and with the seed's 12-state model, the QP of a real-time
+iteration (:mod:`quadx.mpc._rti`) is, in the scaled variables ``xs = x / D`` and
+``v = (omega - omega_h) / s``, the LQ problem of :class:`quadx.qp.LQProblem`:
+
+    min  sum_k 0.5 (xs_k - xs_ref,k)' (D Q D) (xs_k - xs_ref,k) + 0.5 v_k' (s^2 R) v_k
+         + 0.5 (xs_N - xs_ref,N)' (D Q_e D) (xs_N - xs_ref,N)
+    s.t. xs_{k+1} = A_k xs_k + B_k v_k + b_k,  xs_0 = x / D,  v_min <= v_k <= v_max
+
+with ``[A_k B_k] = J_k`` the interval Jacobian at the linearisation point ``z_k`` and
+``b_k = F(z_k) - J_k z_k``. :func:`rti_lq_problem` builds its fixed part (the scaled weights,
+the input bounds, the Jacobian's structural nonzeros), shared by the host RTI
+(``qp_solver="riccati"``) and the chip's (:func:`quadx.codegen.build_rti_mcu`).
+:class:`RiccatiFeedback` solves it on the host with :class:`quadx.qp.RiccatiActiveSetSolver`'s
+compiled C (double precision), called on the preparation's own buffers: the Jacobian blocks
+and offsets as the preparation writes them, the scaled reference window and the linearisation
+point's inputs (the active set's start) set during the preparation, the state's scaling and the
+solution's copy into the iterate in the feedback. The working set of the previous solve,
+shifted by one stage, starts the next (as on the chip).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import time
+
+import casadi as ca
+import numpy as np
+
+from quadx.errors import ParameterError
+from quadx.mpc._ocp import ShootingNLP
+from quadx.mpc._settings import ShootingSettings
+from quadx.names import NU, NX
+from quadx.qp import LQ_STATUS_NAMES, LQProblem, RiccatiActiveSetSolver
+from quadx.qp._build import load_with_workspace
+
+__all__ = ["RiccatiFeedback", "rti_lq_problem"]
+
+
+def rti_lq_problem(ocp: ShootingNLP, settings: ShootingSettings, Q_e: np.ndarray) -> LQProblem:
+    """The RTI's QP as an :class:`quadx.qp.LQProblem`, in scaled variables.
+
+    Weights ``D Q D``, ``s^2 R``, ``D Q_e D``; the rotor bounds on v; the structural nonzeros
+    of the interval Jacobian ``[A_k B_k]``, which the solver's products skip.
+
+    Parameters
+    ----------
+    ocp : ShootingNLP
+        The multiple-shooting NLP (12 states: its ``shoot`` step, scales and bounds).
+    settings : ShootingSettings
+        The problem (horizon, ``Q``, ``R``; no tilt limit).
+    Q_e : numpy.ndarray
+        The terminal weight in use (12 x 12).
+
+    Returns
+    -------
+    LQProblem
+
+    Raises
+    ------
+    ParameterError
+        A tilt limit (state bounds, which the LQ problem does not have) or a 16-state model.
+    """
+    if settings.tilt_max_deg is not None:
+        raise ParameterError("the RTI's LQ problem bounds the inputs only: tilt_max_deg must be None")
+    if ocp.nx != NX:
+        raise ParameterError(f"the RTI's LQ problem has the seed's {NX} states, the NLP has {ocp.nx} (motor states)")
+    xs, v = ca.SX.sym("xs", NX), ca.SX.sym("v", NU)
+    J = ca.jacobian(ocp.shoot(xs, v), ca.vertcat(xs, v))
+    pattern = np.asarray(ca.DM(J.sparsity(), 1).full(), dtype=float) != 0  # the Jacobian's structural nonzeros
+    D, s = np.asarray(ocp.x_scale, dtype=float), float(ocp.u_scale)
+    Q, Q_e = np.asarray(settings.Q, dtype=float), np.asarray(Q_e, dtype=float)
+    return LQProblem(
+        Q=D[:, None] * Q * D[None, :],
+        R=np.asarray(settings.R, dtype=float) * s * s,
+        Q_e=D[:, None] * Q_e * D[None, :],
+        N=settings.N,
+        v_min=ocp.lbw[NX : NX + NU],
+        v_max=ocp.ubw[NX : NX + NU],
+        pattern=pattern,
+    )
+
+
+class RiccatiFeedback:
+    """The RTI's feedback QP by the exact Riccati active set, on shared buffers.
+
+    Parameters
+    ----------
+    problem : LQProblem
+        The QP's fixed part (:func:`rti_lq_problem`).
+    J, b : numpy.ndarray
+        The preparation's outputs: the interval Jacobians, (12 x 16 N) by columns, and the
+        offsets (12 N,), read at every solve.
+    w : numpy.ndarray, shape (n_w,)
+        The iterate: the solution is written into it.
+    x_scale : numpy.ndarray, shape (12,)
+        The state scale D.
+    max_passes : int
+        Cap on Riccati passes per QP (>= 1); a capped QP gives a feasible, suboptimal plan.
+
+    Attributes
+    ----------
+    solver : RiccatiActiveSetSolver
+        The generated solver (double precision) whose compiled library is called.
+    last_solve_s : float
+        The last solve (the C call and the copy into ``w``), s.
+    passes, n_active : int
+        The last solve's Riccati passes and inputs at a bound.
+    """
+
+    def __init__(
+        self, problem: LQProblem, J: np.ndarray, b: np.ndarray, w: np.ndarray, x_scale: np.ndarray, max_passes: int
+    ) -> None:
+        N, nx, nu = problem.N, problem.nx, problem.nu
+        nz = nx + nu
+        self.solver = RiccatiActiveSetSolver(problem, precision="double", max_passes=max_passes)
+        lib, self._work, work_ptr = load_with_workspace(self.solver.library, "quadx_lq")
+        self._fn = lib.quadx_lq_solve
+        self._fn.restype = ctypes.c_int
+        self._fn.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int] + [ctypes.c_void_p] * 3
+        self._lib = lib
+        if J.size != N * nx * nz or b.size != N * nx or w.size != N * nz + nx:
+            raise ParameterError("RiccatiFeedback: J, b or w does not have the problem's size")
+        self._D_inv = 1.0 / np.asarray(x_scale, dtype=float)
+        self._x0 = np.zeros(nx)
+        self._ref = np.zeros((N + 1, nx))
+        self._guess = np.zeros((N, nu))
+        self._v, self._x = np.zeros((N, nu)), np.zeros((N + 1, nx))
+        self._info = (ctypes.c_int * 3)()  # quadx_lq_info: passes, changes, n_active
+        self._warm = 0
+        # the iterate's stages: states and inputs (views), the last state
+        stages = w[: N * nz].reshape(N, nz)
+        self._w_x, self._w_v, self._w_end = stages[:, :nx], stages[:, nx:], w[N * nz :]
+        self._args = (
+            ctypes.c_void_p(work_ptr),
+            J.ctypes.data,
+            b.ctypes.data,
+            self._x0.ctypes.data,
+            self._ref.ctypes.data,
+            self._guess.ctypes.data,
+        )
+        self._out = (self._v.ctypes.data, self._x.ctypes.data, ctypes.addressof(self._info))
+        self.last_solve_s = 0.0
+        self.passes = self.n_active = 0
+
+    def reset(self) -> None:
+        """Forget the working set: the next solve starts cold."""
+        self._work[:] = 0
+        self._warm = 0
+
+    def prepare(self, ref: np.ndarray, w_bar: np.ndarray, warm: bool) -> None:
+        """Set the reference window and the active set's start.
+
+        Parameters
+        ----------
+        ref : numpy.ndarray, shape (12 (N + 1),)
+            The horizon's reference (SI), stage by stage.
+        w_bar : numpy.ndarray, shape (n_w,)
+            The linearisation point: its inputs start the active set.
+        warm : bool
+            Start from the previous working set shifted by one stage.
+        """
+        N, nz = self._guess.shape[0], self._x0.size + self._guess.shape[1]
+        np.multiply(ref.reshape(self._ref.shape), self._D_inv, out=self._ref)
+        self._guess[:] = w_bar[: N * nz].reshape(N, nz)[:, self._x0.size :]
+        self._warm = int(bool(warm))
+
+    def solve(self, xs0: np.ndarray) -> str:
+        """Solve the prepared QP from the scaled state ``xs0``; the solution into ``w``.
+
+        Parameters
+        ----------
+        xs0 : numpy.ndarray, shape (12,)
+            The first state, scaled (x / D).
+
+        Returns
+        -------
+        str
+            ``"solved"``, ``"max_passes"`` (feasible, not optimal: still written into ``w``),
+            ``"nonfinite"`` or ``"singular"`` (``w`` untouched).
+        """
+        t0 = time.perf_counter()
+        self._x0[:] = xs0
+        code = self._fn(*self._args, self._warm, *self._out)
+        self.passes, self.n_active = self._info[0], self._info[2]
+        status = LQ_STATUS_NAMES[code]
+        if code <= 1:
+            self._w_x[:] = self._x[:-1]
+            self._w_v[:] = self._v
+            self._w_end[:] = self._x[-1]
+        self.last_solve_s = time.perf_counter() - t0
+        return status
