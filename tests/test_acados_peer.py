@@ -4,10 +4,11 @@
 by ``QUADX_ACADOS_PYTHON`` (``make test`` creates ``.venv-acados``; without it these tests skip
 locally and fail in CI). acados runs at its own QP settings and at quadx's (``_same_qp``).
 Its converged SQP must fly the closed loop of quadx's SQP and of IPOPT: the same optima, step
-after step, hence the same RMSE to 1e-8 m. Its SQP-RTI must fly quadx's RTI's when both solve
-their QPs tightly (to 1e-8 m); quadx's benchmarked RTI stops HPIPM at 1e-4
-(``RTISettings.qp_tol``) and lands 6e-6 m away on the quick run: within 2e-5 m. Without
-acados the benchmarks report why, and say so in a WARNING.
+after step, hence the same RMSE to 1e-8 m. Its SQP-RTI at its settings (tight QPs) must fly
+quadx's benchmarked RTI, whose QPs are exact (the Riccati active set), and quadx's RTI on HPIPM
+at 1e-8: the same RMSE to 1e-8 m. With quadx's HPIPM settings (``_same_qp``: HPIPM stopped at
+``RTISettings.qp_tol`` 1e-4) it lands a few 1e-6 m away on the quick run: within 2e-5 m.
+Without acados the benchmarks report why, and say so in a WARNING.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from quadx.tasks import TASK_B
 
 #: Equal closed loops of equal optima: RMSE agreement, m.
 SAME_OPTIMUM_M = 1e-8
-#: quadx's benchmarked RTI (HPIPM to 1e-4) against acados SQP-RTI (its QP defaults), m.
+#: quadx's benchmarked RTI (exact QPs) against acados SQP-RTI with HPIPM stopped at 1e-4, m.
 RTI_DEFAULTS_M = 2e-5
 
 
@@ -80,7 +81,9 @@ def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
     base = rec["baselines"]
     assert "acados_error" not in rec and "unavailable" not in rec
     assert rec["failures"] == 0 and rec["fallbacks"] == 0
-    tight = dataclasses.replace(TASK_B.rti_settings(), qp_tol=1e-8)
+    assert rec["qp_solver"] == "riccati"  # the default RTI's QPs are exact
+    assert abs(base["acados_sqp_rti_rmse_m"] - rec["rmse_m"]) < SAME_OPTIMUM_M
+    tight = dataclasses.replace(TASK_B.rti_settings(), qp_solver="hpipm-direct", qp_tol=1e-8)
     tight_rmse = _quick_rmse(lambda p, r: RTI(p, r, settings=tight))
     assert abs(base["acados_sqp_rti_rmse_m"] - tight_rmse) < SAME_OPTIMUM_M  # both QPs solved tightly
     for prefix in ("acados_sqp_rti", "acados_sqp_rti_same_qp"):
@@ -91,7 +94,7 @@ def test_acados_sqp_rti_flies_quadx_rti_closed_loop(peer):
         assert rec["round_median_ms"] == [rec["median_ms"]]
         assert base[f"{prefix}_round_median_ms"] == [base[f"{prefix}_median_ms"]]
         assert rec[f"ratio_vs_{prefix}"] == rec["median_ms"] / base[f"{prefix}_median_ms"]
-    # quadx's QP settings (HPIPM to 1e-4): the QPs stop early, about 2 iterations where acados' take 3.
+    # quadx's HPIPM settings (to 1e-4): the QPs stop early, about 2 iterations where acados' take 3.
     assert base["acados_sqp_rti_same_qp_mean_qp_iterations"] < base["acados_sqp_rti_mean_qp_iterations"]
     assert "hpipm_plugin_median_ms" in base  # rti/task-b's own baselines are kept
 

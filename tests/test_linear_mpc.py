@@ -175,11 +175,13 @@ def test_simulate_command_reports_the_contract_keys(capsys, controller):
 def test_fast_mpc_benchmarks_smoke_run():
     from quadx.bench import run_benchmarks
 
-    report = run_benchmarks(["rti", "linear-mpc", "linear-mpc-osqp", "linear-mpc-das"], quick=True)
+    report = run_benchmarks(["rti", "rti-hpipm", "linear-mpc", "linear-mpc-osqp", "linear-mpc-das"], quick=True)
     names = [r["name"] for r in report["results"]]
     assert names == [
         "rti/task-a",
         "rti/task-b",
+        "rti-hpipm/task-a",
+        "rti-hpipm/task-b",
         "linear-mpc/task-a",
         "linear-mpc/task-b",
         "linear-mpc-osqp/task-a",
@@ -195,6 +197,15 @@ def test_fast_mpc_benchmarks_smoke_run():
     by_name = {r["name"]: r for r in report["results"]}
     rti_b, lin_b, osqp_b = by_name["rti/task-b"], by_name["linear-mpc/task-b"], by_name["linear-mpc-osqp/task-b"]
     assert {"prepare_median_ms", "feedback_median_ms", "baselines"} <= set(rti_b)
+    # rti/* is the default RTI (the exact Riccati active set); HPIPM called directly is measured beside it
+    for task in ("a", "b"):
+        exact, hpipm = by_name[f"rti/task-{task}"], by_name[f"rti-hpipm/task-{task}"]
+        assert exact["qp_solver"] == "riccati" and hpipm["qp_solver"] == "hpipm-direct"
+        assert exact["capped_steps"] == 0 and exact["mean_iterations"] >= 1  # Riccati passes
+        assert exact["qp_solve_median_ms"] <= exact["feedback_median_ms"]
+        assert "baselines" not in hpipm  # the plugins' baselines sit on the default's entry
+        assert exact["rmse_m"] == pytest.approx(hpipm["rmse_m"], rel=1e-3) and exact["rmse_m"] != hpipm["rmse_m"]
+    assert rti_b["mean_iterations"] == 1 and rti_b["max_active_bounds"] == 0  # task B: one pass, no bound
     assert {"linearisation_ms", "qp_update_median_ms", "qp_solve_median_ms"} <= set(lin_b)
     # linear-mpc/* is the default linear MPC (the dual active set); OSQP is measured beside it
     assert lin_b["qp_solver"] == by_name["linear-mpc/task-a"]["qp_solver"] == "das"

@@ -50,8 +50,8 @@ def test_default_is_riccati_and_flies_hpipms_tight_closed_loop():
     assert hpipm.settings.qp_solver == "hpipm-direct"
     assert res.metrics["fallbacks"] == ref.metrics["fallbacks"] == 0
     assert all(r.success and r.status == "ok" and r.iterations == 1 for r in res.records)  # one pass: no bound
-    np.testing.assert_allclose(res.U, ref.U, rtol=0, atol=1e-6)  # rad/s; measured 2e-9
-    np.testing.assert_allclose(res.X, ref.X, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(res.U, ref.U, rtol=0, atol=1e-6)  # rad/s; measured 1.0e-7
+    np.testing.assert_allclose(res.X, ref.X, rtol=0, atol=1e-9)  # measured 1.9e-10
 
 
 def test_saturating_start_puts_the_plan_exactly_on_the_rotor_bounds():

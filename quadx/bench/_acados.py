@@ -6,8 +6,12 @@ right after it acados on the identical problem and steps (SQP, or SQP-RTI with b
 :mod:`quadx.bench._acados_peer`, run by the interpreter named by ``QUADX_ACADOS_PYTHON`` in a
 subprocess (acados comes with its own CasADi, which cannot share a process with quadx's).
 acados runs twice: at its settings (HPIPM's ``BALANCE`` mode and default tolerances; the SQP
-to 1e-6 with QPs to 1e-8) and with the QP settings of quadx's solver (HPIPM's mode,
-tolerance, iteration limit, warm start: ``_same_qp``), the like-for-like pair.
+to 1e-6 with QPs to 1e-8) and with the HPIPM settings of quadx's solver (HPIPM's mode,
+tolerance, iteration limit, warm start: ``_same_qp``). For the SQP that is the like-for-like
+pair. quadx's RTI solves its QPs exactly by default (``RTISettings.qp_solver="auto"``: the
+Riccati active set on task B), so its like-for-like peer in accuracy is acados at its settings
+(tight QPs, the same closed loop); ``_same_qp`` is acados with HPIPM stopped at quadx's
+``RTISettings.qp_tol`` (what quadx's ``"hpipm-direct"`` uses), a looser QP than quadx's.
 The top-level figures are quadx's; acados' are ``baselines.acados_sqp[_same_qp]_*`` or
 ``baselines.acados_sqp_rti[_same_qp]_*``; ``ratio_vs_acados_sqp[_same_qp]`` and
 ``ratio_vs_acados_sqp_rti[_same_qp]`` are quadx's median solve time over acados'. In a full
@@ -120,9 +124,10 @@ def peer_problem(kind: str, quick: bool = False, *, same_qp: bool = False) -> di
     quick : bool
         The smoke-sized run's steps.
     same_qp : bool
-        Solve the QPs as quadx's solver of that kind does instead: HPIPM's mode, tolerance,
-        iteration limit (and, for the RTI, warm start) of ``NMPCSettings.sqp_*`` or of
-        :class:`quadx.mpc.RTISettings`.
+        Solve the QPs with the HPIPM settings of quadx's solver of that kind instead: HPIPM's
+        mode, tolerance, iteration limit (and, for the RTI, warm start) of
+        ``NMPCSettings.sqp_*`` or of :class:`quadx.mpc.RTISettings` (those of its
+        ``"hpipm-direct"``; its default QP solver is exact).
 
     Returns
     -------
