@@ -226,7 +226,9 @@ def _fail_from_now_on(mpc) -> None:
         opts = {"ipopt": {"max_iter": 1, "print_level": 0, "sb": "yes"}}
         mpc.solver = ca.nlpsol("failing", "ipopt", mpc.ocp.nlp, opts)
     elif isinstance(mpc, RTI):
-        failing = RTI(mpc.params, mpc.reference, settings=replace(mpc.settings, qp_max_iter=1))
+        # HPIPM allowed one iteration fails (a capped Riccati active set would give a feasible plan)
+        failing = replace(mpc.settings, qp_solver="hpipm-direct", qp_max_iter=1)
+        failing = RTI(mpc.params, mpc.reference, settings=failing)
         mpc.functions, mpc._buf = failing.functions, failing._buf
     elif mpc.settings.qp_solver == "das":
         das = mpc._das

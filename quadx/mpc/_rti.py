@@ -570,7 +570,10 @@ class RTI(ShootingStep):
         self._build_for(settings, qp_solver, None)
 
     def _build_for(self, settings: RTISettings, qp_solver: str, lq: LQProblem | None) -> None:
-        """The Functions and buffers for the resolved ``qp_solver``; it goes into :attr:`settings`."""
+        """Build the Functions and buffers for ``qp_solver``.
+
+        The resolved solver goes into :attr:`settings`.
+        """
         if qp_solver != settings.qp_solver:
             settings = dataclasses.replace(settings, qp_solver=qp_solver)
         functions = build_rti_functions(self.ocp, settings.N, settings, compiled=settings.compiled)
@@ -738,7 +741,8 @@ class RTI(ShootingStep):
         Starts from the current iterate (cold from ``x`` after :meth:`reset`). Converged when the
         largest change of w (scaled units) is below ``tol``. Full Gauss-Newton steps, no line
         search: from a poor start it may oscillate (it does from a cold start on the
-        Hummingbird), and it is as accurate as the QP (:attr:`RTISettings.qp_tol`).
+        Hummingbird), and it is as accurate as the QP (exact with ``"riccati"``, else
+        :attr:`RTISettings.qp_tol`).
 
         Parameters
         ----------

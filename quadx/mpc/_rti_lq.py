@@ -1,4 +1,4 @@
-"""The RTI's QP as a time-varying LQ problem, solved exactly by the Riccati active set.
+"""The RTI's QP as an LQ problem, solved by the Riccati active set.
 
 Without state bounds (no tilt box) and with the seed's 12-state model, the QP of a real-time
 iteration (:mod:`quadx.mpc._rti`) is, in the scaled variables ``xs = x / D`` and
@@ -39,10 +39,11 @@ __all__ = ["RiccatiFeedback", "rti_lq_problem"]
 
 
 def rti_lq_problem(ocp: ShootingNLP, settings: ShootingSettings, Q_e: np.ndarray) -> LQProblem:
-    """The RTI's QP as an :class:`quadx.qp.LQProblem`, in scaled variables.
+    """The RTI's QP as an LQ problem, in scaled variables.
 
-    Weights ``D Q D``, ``s^2 R``, ``D Q_e D``; the rotor bounds on v; the structural nonzeros
-    of the interval Jacobian ``[A_k B_k]``, which the solver's products skip.
+    A :class:`quadx.qp.LQProblem`: weights ``D Q D``, ``s^2 R``, ``D Q_e D``; the rotor
+    bounds on v; the structural nonzeros of the interval Jacobian ``[A_k B_k]``, which the
+    solver's products skip.
 
     Parameters
     ----------
@@ -83,7 +84,9 @@ def rti_lq_problem(ocp: ShootingNLP, settings: ShootingSettings, Q_e: np.ndarray
 
 
 class RiccatiFeedback:
-    """The RTI's feedback QP by the exact Riccati active set, on shared buffers.
+    """The RTI's feedback QP by the exact Riccati active set.
+
+    It works on the preparation's buffers, shared.
 
     Parameters
     ----------
@@ -114,14 +117,14 @@ class RiccatiFeedback:
     ) -> None:
         N, nx, nu = problem.N, problem.nx, problem.nu
         nz = nx + nu
+        if J.size != N * nx * nz or b.size != N * nx or w.size != N * nz + nx:
+            raise ParameterError("RiccatiFeedback: J, b or w does not have the problem's size")
         self.solver = RiccatiActiveSetSolver(problem, precision="double", max_passes=max_passes)
         lib, self._work, work_ptr = load_with_workspace(self.solver.library, "quadx_lq")
         self._fn = lib.quadx_lq_solve
         self._fn.restype = ctypes.c_int
         self._fn.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int] + [ctypes.c_void_p] * 3
         self._lib = lib
-        if J.size != N * nx * nz or b.size != N * nx or w.size != N * nz + nx:
-            raise ParameterError("RiccatiFeedback: J, b or w does not have the problem's size")
         self._D_inv = 1.0 / np.asarray(x_scale, dtype=float)
         self._x0 = np.zeros(nx)
         self._ref = np.zeros((N + 1, nx))
@@ -167,7 +170,9 @@ class RiccatiFeedback:
         self._warm = int(bool(warm))
 
     def solve(self, xs0: np.ndarray) -> str:
-        """Solve the prepared QP from the scaled state ``xs0``; the solution into ``w``.
+        """Solve the prepared QP from the scaled state ``xs0``.
+
+        The solution goes into ``w``.
 
         Parameters
         ----------
