@@ -131,3 +131,22 @@ def test_reset_forgets_the_working_set():
     fresh = RTI(params, ref, settings=TASK_B.rti_settings(), fallback=None)
     np.testing.assert_array_equal(used(0.0, x), fresh(0.0, x))
     assert used.last_step.iterations == fresh.last_step.iterations > used.last_step.extra["qp_active"] >= 5
+
+
+def test_without_a_c_compiler_auto_falls_back_to_hpipm_with_a_warning(monkeypatch, caplog):
+    """The Riccati active set is generated C: where it cannot be built "auto" uses HPIPM and says so."""
+    import logging
+
+    from quadx.errors import CompileError
+    from quadx.mpc import _rti_lq
+
+    def no_compiler(*args, **kwargs):
+        raise CompileError("no C compiler found")
+
+    monkeypatch.setattr(_rti_lq, "RiccatiActiveSetSolver", no_compiler)
+    with caplog.at_level(logging.WARNING, logger="quadx.mpc._rti"):
+        rti = RTI(TASK_B.params(), settings=RTISettings(N=10), fallback=None)
+    assert rti.settings.qp_solver == "hpipm-direct" and rti._buf.riccati is None
+    assert any("cannot be compiled" in r.getMessage() and r.levelno == logging.WARNING for r in caplog.records)
+    with pytest.raises(CompileError, match="no C compiler"):  # asked for by name: the error itself
+        RTI(TASK_B.params(), settings=RTISettings(N=10, qp_solver="riccati"), fallback=None)
