@@ -162,6 +162,24 @@ def test_cap_returns_a_feasible_plan_and_says_so():
     assert "#define QUADX_LQ_MAXIT 2" in solver.source.header
 
 
+def test_bound_call_on_caller_arrays_equals_solve():
+    """``bind``: the same C on the caller's arrays, in place (what the RTI's feedback calls)."""
+    rng = np.random.default_rng(5)
+    prob = LQProblem(Q=1.0, R=3.2, Q_e=10.0, N=N, v_min=-0.3, v_max=0.2)
+    solver = RiccatiActiveSetSolver(prob)
+    AB, b, x0, X_ref = random_problem(rng, 1.0)
+    ref = solver.solve(AB, b, x0, X_ref)
+    AB_t, v, x = np.ascontiguousarray(np.swapaxes(AB, 1, 2)), np.zeros((N, 4)), np.zeros((N + 1, 12))
+    call = RiccatiActiveSetSolver(prob).bind(AB_t, b.copy(), x0.copy(), X_ref.copy(), np.zeros((N, 4)), v, x)
+    assert call(False) == ref.status == "solved" and ref.n_active > 0
+    np.testing.assert_array_equal(v, ref.v)
+    np.testing.assert_array_equal(x, ref.x)
+    with pytest.raises(ParameterError, match=r"bind: b has 239 entries, the problem 240"):
+        solver.bind(AB_t, b.ravel()[1:].copy(), x0, X_ref, np.zeros((N, 4)), v, x)
+    with pytest.raises(ParameterError, match=r"bind: v must be a C-contiguous float64 array"):
+        solver.bind(AB_t, b, x0, X_ref, np.zeros((N, 4)), np.zeros((N, 4), np.float32), x)
+
+
 def test_nonfinite_state_is_reported():
     prob = LQProblem(Q=1.0, R=1.0, Q_e=1.0, N=N, v_min=-1.0, v_max=1.0)
     AB, b, x0, X_ref = random_problem(np.random.default_rng(4), 1.0)

@@ -208,6 +208,7 @@ def test_double_satisfies_the_kkt_conditions(random_set):
 def test_double_equals_daqp(random_set):
     """A second exact solver: DAQP (a test dependency) on the condensed QP."""
     import daqp
+
     worst, compared = 0.0, 0
     for prob, windows, solvers in random_set:
         for x0, X_ref in windows:

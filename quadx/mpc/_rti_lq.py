@@ -22,7 +22,6 @@ shifted by one stage, starts the next (as on the chip).
 
 from __future__ import annotations
 
-import ctypes
 import time
 
 import casadi as ca
@@ -32,8 +31,7 @@ from quadx.errors import ParameterError
 from quadx.mpc._ocp import ShootingNLP
 from quadx.mpc._settings import ShootingSettings
 from quadx.names import NU, NX
-from quadx.qp import LQ_STATUS_NAMES, LQProblem, RiccatiActiveSetSolver
-from quadx.qp._build import load_with_workspace
+from quadx.qp import LQProblem, RiccatiActiveSetSolver
 
 __all__ = ["RiccatiFeedback", "rti_lq_problem"]
 
@@ -120,37 +118,23 @@ class RiccatiFeedback:
         if J.size != N * nx * nz or b.size != N * nx or w.size != N * nz + nx:
             raise ParameterError("RiccatiFeedback: J, b or w does not have the problem's size")
         self.solver = RiccatiActiveSetSolver(problem, precision="double", max_passes=max_passes)
-        lib, self._work, work_ptr = load_with_workspace(self.solver.library, "quadx_lq")
-        self._fn = lib.quadx_lq_solve
-        self._fn.restype = ctypes.c_int
-        self._fn.argtypes = [ctypes.c_void_p] * 6 + [ctypes.c_int] + [ctypes.c_void_p] * 3
-        self._lib = lib
         self._D_inv = 1.0 / np.asarray(x_scale, dtype=float)
         self._x0 = np.zeros(nx)
         self._ref = np.zeros((N + 1, nx))
         self._guess = np.zeros((N, nu))
         self._v, self._x = np.zeros((N, nu)), np.zeros((N + 1, nx))
-        self._info = (ctypes.c_int * 3)()  # quadx_lq_info: passes, changes, n_active
-        self._warm = 0
+        self._warm = False
         # the iterate's stages: states and inputs (views), the last state
         stages = w[: N * nz].reshape(N, nz)
         self._w_x, self._w_v, self._w_end = stages[:, :nx], stages[:, nx:], w[N * nz :]
-        self._args = (
-            ctypes.c_void_p(work_ptr),
-            J.ctypes.data,
-            b.ctypes.data,
-            self._x0.ctypes.data,
-            self._ref.ctypes.data,
-            self._guess.ctypes.data,
-        )
-        self._out = (self._v.ctypes.data, self._x.ctypes.data, ctypes.addressof(self._info))
+        self._call = self.solver.bind(J, b, self._x0, self._ref, self._guess, self._v, self._x)
         self.last_solve_s = 0.0
         self.passes = self.n_active = 0
 
     def reset(self) -> None:
         """Forget the working set: the next solve starts cold."""
-        self._work[:] = 0
-        self._warm = 0
+        self.solver.reset()
+        self._warm = False
 
     def prepare(self, ref: np.ndarray, w_bar: np.ndarray, warm: bool) -> None:
         """Set the reference window and the active set's start.
@@ -167,7 +151,7 @@ class RiccatiFeedback:
         N, nz = self._guess.shape[0], self._x0.size + self._guess.shape[1]
         np.multiply(ref.reshape(self._ref.shape), self._D_inv, out=self._ref)
         self._guess[:] = w_bar[: N * nz].reshape(N, nz)[:, self._x0.size :]
-        self._warm = int(bool(warm))
+        self._warm = bool(warm)
 
     def solve(self, xs0: np.ndarray) -> str:
         """Solve the prepared QP from the scaled state ``xs0``.
@@ -187,10 +171,9 @@ class RiccatiFeedback:
         """
         t0 = time.perf_counter()
         self._x0[:] = xs0
-        code = self._fn(*self._args, self._warm, *self._out)
-        self.passes, self.n_active = self._info[0], self._info[2]
-        status = LQ_STATUS_NAMES[code]
-        if code <= 1:
+        status = self._call(self._warm)
+        self.passes, self.n_active = self.solver.info.passes, self.solver.info.n_active
+        if status in ("solved", "max_passes"):
             self._w_x[:] = self._x[:-1]
             self._w_v[:] = self._v
             self._w_end[:] = self._x[-1]

@@ -3,16 +3,20 @@
 The buffers (dynamics, offsets, state, reference window, guess, outputs and the solver's memory)
 are allocated once per :class:`RiccatiActiveSetSolver`; a solve copies its inputs into them
 (converting to the build's real type), calls C and returns float64 copies of the outputs.
+:meth:`RiccatiActiveSetSolver.bind` instead calls C on arrays the caller owns, with no copy (the
+RTI's feedback on its preparation's buffers).
 """
 
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any, NamedTuple
 
 import numpy as np
 
+from quadx.errors import ParameterError
 from quadx.qp._build import HOST_FLAGS, build_library, load_with_workspace
 from quadx.qp._cformat import Precision
 from quadx.qp._lq import LQProblem, LQSource, generate_lq_c
@@ -82,6 +86,8 @@ class RiccatiActiveSetSolver:
         The generated C.
     library : pathlib.Path
         The compiled library.
+    info : ctypes.Structure
+        The last call's ``passes``, ``changes`` and ``n_active``.
 
     Raises
     ------
@@ -124,8 +130,9 @@ class RiccatiActiveSetSolver:
         self._v = np.zeros((p.N, p.nu), real)
         self._x = np.zeros((p.N + 1, p.nx), real)
         self._work_ptr = ctypes.c_void_p(work_ptr)
-        self._info = _Info()
+        self.info = _Info()
         self._real = real
+        self._call = self.bind(self._AB, self._b, self._x0, self._xref, self._guess, self._v, self._x)
 
     def reset(self) -> None:
         """Forget the previous working set.
@@ -133,6 +140,54 @@ class RiccatiActiveSetSolver:
         The next warm start starts cold.
         """
         self._work[:] = 0
+
+    def bind(self, AB_t, b, x0, X_ref, v_guess, v, x) -> Callable[[bool], str]:
+        """The C solve on the caller's arrays, with no copies.
+
+        The arrays are read and written in place.
+
+        Every array is C-contiguous, of the build's real type and of its size (any shape); the
+        call holds them.
+
+        Parameters
+        ----------
+        AB_t : numpy.ndarray
+            Per stage [A_k B_k] by columns, i.e. ``(N, nx + nu, nx)`` in C order.
+        b, x0, X_ref, v_guess : numpy.ndarray
+            Offsets (N, nx), initial state (nx,), reference (N + 1, nx), and where the active
+            set starts (N, nu), read at each call.
+        v, x : numpy.ndarray
+            The plan's inputs (N, nu) and states (N + 1, nx), written at each call.
+
+        Returns
+        -------
+        callable
+            ``call(warm) -> status`` (a name of :data:`LQ_STATUS_NAMES`); :attr:`info` has the
+            call's counts. ``warm`` starts from the previous working set shifted by one stage.
+
+        Raises
+        ------
+        ParameterError
+            An array of the wrong size or type, or not contiguous, named.
+        """
+        p = self.problem
+        sizes = {"AB_t": p.N * p.nz * p.nx, "b": p.N * p.nx, "x0": p.nx, "X_ref": (p.N + 1) * p.nx}
+        sizes.update(v_guess=p.N * p.nu, v=p.N * p.nu, x=(p.N + 1) * p.nx)
+        arrays = {"AB_t": AB_t, "b": b, "x0": x0, "X_ref": X_ref, "v_guess": v_guess, "v": v, "x": x}
+        where = "RiccatiActiveSetSolver.bind"
+        for name, a in arrays.items():
+            if not isinstance(a, np.ndarray) or a.dtype != self._real or not a.flags.c_contiguous:
+                raise ParameterError(f"{where}: {name} must be a C-contiguous {self._real.__name__} array")
+            if a.size != sizes[name]:
+                raise ParameterError(f"{where}: {name} has {a.size} entries, the problem {sizes[name]}")
+        fn, work, info = self._fn, self._work_ptr, ctypes.addressof(self.info)
+        head = tuple(arrays[n].ctypes.data for n in ("AB_t", "b", "x0", "X_ref", "v_guess"))
+        tail = (v.ctypes.data, x.ctypes.data, info)
+
+        def call(warm: bool, _keep=arrays) -> str:  # _keep: the arrays live as long as the call
+            return LQ_STATUS_NAMES[fn(work, *head, int(bool(warm)), *tail)]
+
+        return call
 
     def solve(self, AB: Any, b: Any, x0: Any, X_ref: Any, *, v_guess: Any = None, warm: bool = False) -> LQSolution:
         """The minimiser for one set of dynamics, state and reference.
@@ -164,22 +219,9 @@ class RiccatiActiveSetSolver:
         AB, b, x0, X_ref = self.problem.check_data(AB, b, x0, X_ref)
         self._AB[:] = np.swapaxes(AB, 1, 2)
         self._b[:], self._x0[:], self._xref[:] = b, x0, X_ref
-        guess = None
-        if v_guess is not None:
-            self._guess[:] = np.asarray(v_guess, dtype=float).reshape(self._guess.shape)
-            guess = self._guess.ctypes.data
-        code = self._fn(
-            self._work_ptr,
-            self._AB.ctypes.data,
-            self._b.ctypes.data,
-            self._x0.ctypes.data,
-            self._xref.ctypes.data,
-            guess,
-            int(bool(warm)),
-            self._v.ctypes.data,
-            self._x.ctypes.data,
-            ctypes.addressof(self._info),
-        )
-        i = self._info
+        # no guess is a zero guess (the C reads a NULL one as zeros)
+        self._guess[:] = 0.0 if v_guess is None else np.asarray(v_guess, dtype=float).reshape(self._guess.shape)
+        status = self._call(warm)
+        i = self.info
         v, x = self._v.astype(float), self._x.astype(float)
-        return LQSolution(v, x, LQ_STATUS_NAMES[code], i.passes, i.changes, i.n_active)
+        return LQSolution(v, x, status, i.passes, i.changes, i.n_active)
