@@ -1,4 +1,4 @@
-"""Fast-MPC benchmarks: ``rti[-hpipm]/task-*``, ``linear-mpc[-osqp]/task-*``, tilt-limited kin.
+"""Fast-MPC benchmarks: ``rti[-hpipm]/task-*``, ``linear-mpc[-osqp][-tilt]/task-*``, ``linear-mpc-das/task-b``.
 
 The tasks are :mod:`quadx.tasks`' (as for the NMPC benchmarks: same problem, settings, plant and
 RMSE), flown by the RTI NMPC (:class:`quadx.mpc.RTI`: ``rti/task-*`` the default, whose QP
