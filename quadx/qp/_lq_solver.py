@@ -147,7 +147,7 @@ class RiccatiActiveSetSolver:
         The arrays are read and written in place.
 
         Every array is C-contiguous, of the build's real type and of its size (any shape); the
-        call holds them.
+        call holds them and the solver (its workspace).
 
         Parameters
         ----------
@@ -184,7 +184,7 @@ class RiccatiActiveSetSolver:
         head = tuple(arrays[n].ctypes.data for n in ("AB_t", "b", "x0", "X_ref", "v_guess"))
         tail = (v.ctypes.data, x.ctypes.data, info)
 
-        def call(warm: bool, _keep=arrays) -> str:  # _keep: the arrays live as long as the call
+        def call(warm: bool, _keep=(self, arrays)) -> str:  # the workspace and arrays live as long as the call
             return LQ_STATUS_NAMES[fn(work, *head, int(bool(warm)), *tail)]
 
         return call
